@@ -1,0 +1,40 @@
+# deep-l2s: every target sets itself up (.venv) first, so a fresh clone needs no other step.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+TORCH  ?= torch==2.13.0
+export PYOPENGL_PLATFORM ?= egl
+
+OBJECT ?= mouse
+METHOD ?= para
+PRESET ?= fast
+SIZE   ?= full
+WORKERS ?= 2
+N      ?= 16
+URDF   ?=
+
+.PHONY: setup test lint synth train eval render demo bench bench-fk bench-synth bench-train bench-infer clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q "$(TORCH)"
+	$(PY) -m pip install -q -e ".[dev]"
+	touch $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+
+bench: bench-fk
+
+bench-fk: $(STAMP)
+	$(PY) -m bench.fk
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache

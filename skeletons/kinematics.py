@@ -1,0 +1,142 @@
+"""Batched forward kinematics on kinematic trees as products of exponentials (paper Eqs. 4, 7).
+
+Pure tensor functions over index structures compiled once (see :mod:`skeletons.model`):
+nothing here knows about URDF files or names.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+
+from skeletons.lie import exp, transform_points
+
+
+@dataclass(frozen=True)
+class Tree:
+    """Parent structure of N nodes, parents before children, grouped by depth for batching.
+
+    parents[n] is the parent of node n (-1 for a root). levels[d] lists the nodes at depth d.
+    """
+
+    parents: tuple[int, ...]
+    levels: tuple[tuple[int, ...], ...]
+
+    @staticmethod
+    def from_parents(parents: Sequence[int]) -> Tree:
+        depth: list[int] = []
+        for n, p in enumerate(parents):
+            if p >= n:
+                raise ValueError(f"parents must precede children: node {n} has parent {p}")
+            depth.append(0 if p < 0 else depth[p] + 1)
+        levels = tuple(tuple(n for n, d in enumerate(depth) if d == lvl) for lvl in range(max(depth, default=-1) + 1))
+        return Tree(tuple(int(p) for p in parents), levels)
+
+    def subtree(self, node: int) -> list[int]:
+        """The node and all its descendants, in order."""
+        inside = {node}
+        for n, p in enumerate(self.parents):
+            if p in inside:
+                inside.add(n)
+        return sorted(inside)
+
+
+def compose(local: torch.Tensor, tree: Tree) -> torch.Tensor:
+    """Accumulate transforms down a tree: ``G_n = G_parent(n) @ local_n``.
+
+    local: (..., N, 4, 4) -> (..., N, 4, 4). One batched matmul per tree level.
+    """
+    n = local.shape[-3]
+    if n != len(tree.parents):
+        raise ValueError(f"compose: {n} transforms for a tree of {len(tree.parents)} nodes")
+    eye = torch.eye(4, dtype=local.dtype, device=local.device).expand(*local.shape[:-3], 1, 4, 4)
+    acc = [eye]  # acc positions: 0 = identity, then nodes in level order
+    pos = {-1: 0}
+    count = 1
+    for level in tree.levels:
+        idx = torch.tensor(level, device=local.device)
+        par = torch.tensor([pos[tree.parents[i]] for i in level], device=local.device)
+        done = torch.cat(acc, -3) if len(acc) > 1 else eye
+        acc.append(done.index_select(-3, par) @ local.index_select(-3, idx))
+        for i in level:
+            pos[i] = count
+            count += 1
+    flat = torch.cat(acc, -3)
+    back = torch.tensor([pos[i] for i in range(n)], device=local.device)
+    return flat.index_select(-3, back)
+
+
+def fk_twists(xi: torch.Tensor, home: torch.Tensor, tree: Tree) -> torch.Tensor:
+    """Free parameterisation (paper Eq. 4 on a tree): ``x'_t = (prod_{k in root..t} e^xi_k) x_t``.
+
+    xi: (..., T, 6) twists in the home (camera/world) frame; home: (T, 3) -> (..., T, 3).
+    """
+    if xi.shape[-2:] != (home.shape[0], 6):
+        raise ValueError(f"fk: expected twists of shape (..., {home.shape[0]}, 6), got {tuple(xi.shape)}")
+    g = compose(exp(xi), tree)
+    return transform_points(g, home.to(xi))
+
+
+def sequential_update(xi: torch.Tensor, dxi: torch.Tensor, t: int) -> torch.Tensor:
+    """Paper Eq. 7: ``g_{1:t} <- g_{1:t} e^dxi``, i.e. ``e^xi_t <- e^xi_t e^dxi``; keypoint t and its
+    descendants move. Returns the new local transforms (..., T, 4, 4) from twists (..., T, 6)."""
+    local = exp(xi)
+    upd = local[..., t, :, :] @ exp(dxi)
+    return torch.cat([local[..., :t, :, :], upd[..., None, :, :], local[..., t + 1:, :, :]], -3)
+
+
+@dataclass(frozen=True)
+class JointModel:
+    """URDF joints as spatial screw axes at home, compiled for :func:`fk_joints`.
+
+    screws: (A, 6) unit screws of the actuated joints (revolute, continuous, prismatic, mimic
+    included) in the root frame at the zero configuration; source[a], scale[a], offset[a]: the
+    joint value is ``scale * q[source] + offset`` (a mimic follows its master). tree: actuated
+    joints' nearest actuated ancestors. frames[t]: the last actuated joint on keypoint t's path
+    (-1: rigid with the root); home: (T, 3) keypoint positions at zero. link_frames and
+    link_home (L, 4, 4): the same for every link's full pose.
+    """
+
+    screws: torch.Tensor
+    source: torch.Tensor
+    scale: torch.Tensor
+    offset: torch.Tensor
+    tree: Tree
+    frames: tuple[int, ...]
+    home: torch.Tensor
+    link_frames: tuple[int, ...]
+    link_home: torch.Tensor
+
+
+def _joint_transforms(q: torch.Tensor, model: JointModel) -> torch.Tensor:
+    """(..., D) -> (..., 1 + A, 4, 4): identity, then ``prod_{a' in root..a} e^(S_a' q_a')``."""
+    dt, dev = q.dtype, q.device
+    vals = q.index_select(-1, model.source.to(dev)) * model.scale.to(dev, dt) + model.offset.to(dev, dt)
+    g = compose(exp(vals[..., None] * model.screws.to(dev, dt)), model.tree)  # (..., A, 4, 4)
+    eye = torch.eye(4, dtype=dt, device=dev).expand(*g.shape[:-3], 1, 4, 4)
+    return torch.cat([eye, g], -3)
+
+
+def fk_joints(q: torch.Tensor, model: JointModel, root: torch.Tensor | None = None) -> torch.Tensor:
+    """URDF forward kinematics as a product of exponentials: ``x_t = root prod_a e^(S_a q_a) x_t0``.
+
+    q: (..., D) joint values; root: optional (..., 4, 4) pose of the root link -> (..., T, 3).
+    """
+    g = _joint_transforms(q, model)
+    frames = torch.tensor([f + 1 for f in model.frames], device=q.device)
+    x = transform_points(g.index_select(-3, frames), model.home.to(q))
+    if root is not None:
+        x = transform_points(root.to(q)[..., None, :, :], x)
+    return x
+
+
+def fk_links(q: torch.Tensor, model: JointModel, root: torch.Tensor | None = None) -> torch.Tensor:
+    """Full poses of every link: (..., D) -> (..., L, 4, 4), ``root prod_a e^(S_a q_a) M_link``."""
+    g = _joint_transforms(q, model)
+    frames = torch.tensor([f + 1 for f in model.link_frames], device=q.device)
+    poses = g.index_select(-3, frames) @ model.link_home.to(q)
+    if root is not None:
+        poses = root.to(q)[..., None, :, :] @ poses
+    return poses

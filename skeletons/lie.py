@@ -1,0 +1,172 @@
+"""SE(3) Lie-group maps between twists in R^6 and 4x4 rigid transforms (paper Eqs. 1-3).
+
+A twist is ``xi = (omega, nu)``: rotation part first, then translation part. All functions are
+batched over any leading dimensions, work in float32 and float64, and are differentiable with
+finite gradients everywhere, including at ``omega = 0``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+# Below this |omega| the closed forms lose precision (float32 cancellation in theta - sin theta);
+# the Taylor series used instead are exact to float64 round-off up to here.
+_SMALL = 0.3
+# Within this distance of pi, log takes the rotation axis from the symmetric part of R.
+_NEAR_PI = 1e-2
+
+
+def _check_last(x: torch.Tensor, size: int, name: str) -> None:
+    if x.shape[-1:] != (size,):
+        raise ValueError(f"{name}: expected shape (..., {size}), got {tuple(x.shape)}")
+
+
+def skew(w: torch.Tensor) -> torch.Tensor:
+    """Skew-symmetric matrix of vectors: (..., 3) -> (..., 3, 3), ``skew(w) @ v == w x v``."""
+    _check_last(w, 3, "skew")
+    z = torch.zeros_like(w[..., 0])
+    w1, w2, w3 = w.unbind(-1)
+    rows = (
+        torch.stack([z, -w3, w2], -1),
+        torch.stack([w3, z, -w1], -1),
+        torch.stack([-w2, w1, z], -1),
+    )
+    return torch.stack(rows, -2)
+
+
+def hat(xi: torch.Tensor) -> torch.Tensor:
+    """Twist to its se(3) matrix (paper Eq. 1): (..., 6) -> (..., 4, 4)."""
+    _check_last(xi, 6, "hat")
+    top = torch.cat([skew(xi[..., :3]), xi[..., 3:, None]], -1)  # (..., 3, 4)
+    bottom = torch.zeros_like(top[..., :1, :])
+    return torch.cat([top, bottom], -2)
+
+
+def vee(m: torch.Tensor) -> torch.Tensor:
+    """Inverse of :func:`hat` on se(3) matrices: (..., 4, 4) -> (..., 6)."""
+    if m.shape[-2:] != (4, 4):
+        raise ValueError(f"vee: expected shape (..., 4, 4), got {tuple(m.shape)}")
+    w = torch.stack([m[..., 2, 1], m[..., 0, 2], m[..., 1, 0]], -1)
+    return torch.cat([w, m[..., :3, 3]], -1)
+
+
+def _series(theta2: torch.Tensor, coeffs: tuple[float, ...]) -> torch.Tensor:
+    """Horner evaluation of sum_k coeffs[k] * theta2**k."""
+    out = torch.full_like(theta2, coeffs[-1])
+    for c in reversed(coeffs[:-1]):
+        out = out * theta2 + c
+    return out
+
+
+def _coefficients(theta2: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """a = sin t / t, b = (1 - cos t) / t^2, c = (t - sin t) / t^3, safe at t = 0."""
+    small = theta2 < _SMALL**2
+    t2 = torch.where(small, torch.ones_like(theta2), theta2)  # keeps the closed forms finite
+    t = torch.sqrt(t2)
+    a_closed, b_closed, c_closed = torch.sin(t) / t, (1 - torch.cos(t)) / t2, (t - torch.sin(t)) / (t2 * t)
+    f = math.factorial
+    a_ser = _series(theta2, tuple((-1) ** k / f(2 * k + 1) for k in range(6)))
+    b_ser = _series(theta2, tuple((-1) ** k / f(2 * k + 2) for k in range(6)))
+    c_ser = _series(theta2, tuple((-1) ** k / f(2 * k + 3) for k in range(6)))
+    return (
+        torch.where(small, a_ser, a_closed),
+        torch.where(small, b_ser, b_closed),
+        torch.where(small, c_ser, c_closed),
+    )
+
+
+def so3_exp(w: torch.Tensor) -> torch.Tensor:
+    """Rodrigues' formula: (..., 3) axis-angle -> (..., 3, 3) rotation matrix."""
+    _check_last(w, 3, "so3_exp")
+    a, b, _ = _coefficients((w * w).sum(-1))
+    k = skew(w)
+    eye = torch.eye(3, dtype=w.dtype, device=w.device)
+    return eye + a[..., None, None] * k + b[..., None, None] * (k @ k)
+
+
+def exp(xi: torch.Tensor) -> torch.Tensor:
+    """Exponential map of twists (paper Eq. 3): (..., 6) -> (..., 4, 4) in SE(3).
+
+    ``R = I + a W + b W^2`` (Rodrigues) and ``t = A nu`` with ``A = I + b W + c W^2``, where
+    ``W = skew(omega)``, ``a = sin t / t``, ``b = (1 - cos t) / t^2``, ``c = (t - sin t) / t^3``
+    and ``t = |omega|``. For ``t < 0.3`` the coefficients come from their Taylor series, so
+    ``omega = 0`` (pure translation) is exact and gradients stay finite.
+    Round trip: ``log(exp(xi)) == xi`` for ``|omega| < pi``.
+    """
+    _check_last(xi, 6, "exp")
+    w, nu = xi[..., :3], xi[..., 3:]
+    a, b, c = _coefficients((w * w).sum(-1))
+    k = skew(w)
+    k2 = k @ k
+    eye = torch.eye(3, dtype=xi.dtype, device=xi.device)
+    rot = eye + a[..., None, None] * k + b[..., None, None] * k2
+    jac = eye + b[..., None, None] * k + c[..., None, None] * k2
+    t = (jac @ nu[..., None])[..., 0]
+    top = torch.cat([rot, t[..., None]], -1)
+    bottom = torch.zeros_like(top[..., :1, :])
+    bottom[..., 0, 3] = 1
+    return torch.cat([top, bottom], -2)
+
+
+def so3_log(rot: torch.Tensor) -> torch.Tensor:
+    """Logarithm of rotations: (..., 3, 3) -> (..., 3) axis-angle with angle in [0, pi].
+
+    The angle comes from ``atan2`` (accurate near 0 and pi); near pi, where the antisymmetric
+    part vanishes, the axis is read from the symmetric part and its sign from the antisymmetric one.
+    """
+    if rot.shape[-2:] != (3, 3):
+        raise ValueError(f"so3_log: expected shape (..., 3, 3), got {tuple(rot.shape)}")
+    anti = torch.stack(
+        [rot[..., 2, 1] - rot[..., 1, 2], rot[..., 0, 2] - rot[..., 2, 0], rot[..., 1, 0] - rot[..., 0, 1]], -1
+    )  # 2 sin(t) * axis
+    cos_t = (rot[..., 0, 0] + rot[..., 1, 1] + rot[..., 2, 2] - 1) / 2
+    sin_t = torch.linalg.vector_norm(anti, dim=-1) / 2
+    theta = torch.atan2(sin_t, cos_t)
+    small = theta < 1e-3  # t / (2 sin t) has no cancellation, only the 0/0 at t = 0
+    theta_safe = torch.where(small, torch.ones_like(theta), theta)
+    scale = torch.where(
+        small,
+        _series(theta**2, (0.5, 1 / 12, 7 / 720)),  # t / (2 sin t)
+        theta_safe / (2 * torch.sin(theta_safe)).clamp_min(torch.finfo(rot.dtype).tiny),
+    )
+    w = scale[..., None] * anti
+    near_pi = theta > math.pi - _NEAR_PI
+    if bool(near_pi.any()):
+        # (R + R^T)/2 = cos t I + (1 - cos t) u u^T
+        sym = (rot + rot.transpose(-1, -2)) / 2 - cos_t[..., None, None] * torch.eye(3, dtype=rot.dtype, device=rot.device)
+        uu = sym / (1 - cos_t)[..., None, None]
+        col = torch.diagonal(uu, dim1=-2, dim2=-1).argmax(-1)
+        u = torch.take_along_dim(uu, col[..., None, None].expand(*uu.shape[:-1], 1), -1)[..., 0]
+        u = u / torch.linalg.vector_norm(u, dim=-1, keepdim=True)
+        sign = torch.where((u * anti).sum(-1) < 0, -1.0, 1.0).to(rot.dtype)
+        w = torch.where(near_pi[..., None], (sign * theta)[..., None] * u, w)
+    return w
+
+
+def log(g: torch.Tensor) -> torch.Tensor:
+    """Logarithm of rigid transforms: (..., 4, 4) -> (..., 6) twists with ``|omega| <= pi``.
+
+    ``nu = A^-1 t`` with ``A^-1 = I - W/2 + (1/t^2) (1 - t sin t / (2 (1 - cos t))) W^2``
+    (series below 0.3). Round trip: ``exp(log(g)) == g`` for every g in SE(3).
+    """
+    if g.shape[-2:] != (4, 4):
+        raise ValueError(f"log: expected shape (..., 4, 4), got {tuple(g.shape)}")
+    w = so3_log(g[..., :3, :3])
+    theta2 = (w * w).sum(-1)
+    small = theta2 < _SMALL**2
+    t2 = torch.where(small, torch.ones_like(theta2), theta2)
+    t = torch.sqrt(t2)
+    d_closed = (1 - t * torch.sin(t) / (2 * (1 - torch.cos(t)))) / t2
+    d = torch.where(small, _series(theta2, (1 / 12, 1 / 720, 1 / 30240, 1 / 1209600)), d_closed)
+    k = skew(w)
+    eye = torch.eye(3, dtype=g.dtype, device=g.device)
+    jac_inv = eye - k / 2 + d[..., None, None] * (k @ k)
+    nu = (jac_inv @ g[..., :3, 3:])[..., 0]
+    return torch.cat([w, nu], -1)
+
+
+def transform_points(g: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """Apply transforms to points: g (..., 4, 4), x (..., 3) -> (..., 3)."""
+    return (g[..., :3, :3] @ x[..., None])[..., 0] + g[..., :3, 3]

@@ -1,0 +1,15 @@
+description: Lab mouse seen from above (Xu et al., Lie-X mouse benchmark), 5 keypoints along the spine.
+keypoints: [head, neck, back, hip, tail_base]
+subsets:
+  spine: [head, neck, back, hip, tail_base]
+camera:  # PrimeSense Carmine 1.09, top-mounted over the cage
+  width: 640
+  height: 480
+  fx: 570.3
+  fy: 570.3
+  cx: 320.0
+  cy: 240.0
+  view: top
+  distance: [0.55, 0.75]
+  sensor: structured_light
+cube_mm: 150

@@ -1,0 +1,97 @@
+"""The sidecar YAML beside a URDF: what URDF cannot say (keypoints, subsets, camera, crop cube).
+
+``robot.urdf`` pairs with ``robot.yaml``. Every key is optional; unknown top-level keys are
+errors. The ``synth`` section is kept as a mapping for the data generator to validate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from skeletons.urdf import URDFError
+
+_KEYS = {"keypoints", "subsets", "camera", "cube_mm", "synth", "description"}
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Pinhole depth camera (OpenCV convention) and where the object sits in front of it.
+
+    view: "top" (looking down on the object's dorsal +z) or "front" (the object faces it).
+    distance: range of object distances from the camera, metres.
+    """
+
+    width: int = 640
+    height: int = 480
+    fx: float = 575.8
+    fy: float = 575.8
+    cx: float = 320.0
+    cy: float = 240.0
+    view: str = "front"
+    distance: tuple[float, float] = (0.5, 0.8)
+    sensor: str = "structured_light"
+
+
+@dataclass(frozen=True)
+class Sidecar:
+    """Parsed sidecar; None means "derive from the URDF"."""
+
+    keypoints: dict[str, str] | None = None  # keypoint name -> link, kinematic order
+    subsets: dict[str, list[str]] = field(default_factory=dict)
+    camera: Camera | None = None
+    cube_mm: float | None = None
+    synth: dict[str, Any] = field(default_factory=dict)
+    path: Path | None = None
+
+
+def _fail(path: Path, msg: str) -> URDFError:
+    return URDFError(f"{path}: {msg}")
+
+
+def _camera(path: Path, raw: Any) -> Camera:
+    if not isinstance(raw, dict):
+        raise _fail(path, f"camera must be a mapping, got {raw!r}")
+    known = {f.name for f in fields(Camera)}
+    unknown = sorted(set(raw) - known)
+    if unknown:
+        raise _fail(path, f"camera: unknown keys {unknown}; expected some of {sorted(known)}")
+    vals = dict(raw)
+    if "distance" in vals:
+        vals["distance"] = tuple(float(v) for v in vals["distance"])
+    if vals.get("view", "front") not in ("top", "front"):
+        raise _fail(path, f"camera.view is {vals['view']!r}, expected 'top' or 'front'")
+    return Camera(**vals)
+
+
+def load_sidecar(urdf_path: Path) -> Sidecar:
+    """Read ``<urdf stem>.yaml`` beside the URDF, or return an empty sidecar."""
+    path = urdf_path.with_suffix(".yaml")
+    if not path.is_file():
+        return Sidecar()
+    try:
+        raw = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as e:
+        raise _fail(path, f"invalid YAML: {str(e).splitlines()[0]}") from None
+    if not isinstance(raw, dict):
+        raise _fail(path, "expected a mapping at the top level")
+    unknown = sorted(set(raw) - _KEYS)
+    if unknown:
+        raise _fail(path, f"unknown keys {unknown}; expected some of {sorted(_KEYS)}")
+    kps = raw.get("keypoints")
+    if isinstance(kps, list):
+        kps = {str(k): str(k) for k in kps}
+    elif kps is not None and not isinstance(kps, dict):
+        raise _fail(path, "keypoints must be a list of link names or a mapping name -> link")
+    subsets = {str(k): [str(x) for x in v] for k, v in (raw.get("subsets") or {}).items()}
+    return Sidecar(
+        keypoints=None if kps is None else {str(k): str(v) for k, v in kps.items()},
+        subsets=subsets,
+        camera=None if "camera" not in raw else _camera(path, raw["camera"]),
+        cube_mm=None if raw.get("cube_mm") is None else float(raw["cube_mm"]),
+        synth=dict(raw.get("synth") or {}),
+        path=path,
+    )
