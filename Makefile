@@ -38,3 +38,6 @@ bench-fk: $(STAMP)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache
+
+bench-synth: $(STAMP)
+	$(PY) -m bench.synth

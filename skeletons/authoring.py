@@ -191,7 +191,7 @@ def hand() -> str:
 
 def write_mesh(path: Path) -> None:
     """Unit sphere (radius 1): every visual scales it into an ellipsoid."""
-    sphere = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+    sphere = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
     path.parent.mkdir(parents=True, exist_ok=True)
     lines = [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in sphere.vertices]
     lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in np.asarray(sphere.faces)]

@@ -14,3 +14,24 @@ camera:  # top-mounted light-field camera, 1024 x 1024
   distance: [0.24, 0.32]
   sensor: light_field
 cube_mm: 50
+synth:
+  crop_px: 160
+  scale: [0.85, 1.15]
+  bone_jitter: 0.05
+  visible_tol_mm: 6
+  min_pixels: 60
+  pose: {sigma: 0.45, rho: 0.85, uniform: 0.1}
+  placement: {yaw: 360, tilt: 20}
+  background: {kind: tank, floor_gap: [0.01, 0.08], walls: 0.3, wall_distance: [0.02, 0.1]}
+  noise:
+    model: light_field
+    axial: [0.0004, 0.0, 0.0]
+    lateral_px: 0.3
+    blur_px: 1.0
+    step: 0.0005
+    shadow: false
+    disparity_step: 0.0
+    grazing_deg: 84
+    dropout: 0.002
+    blobs: 0.2
+    range: [0.1, 2.0]

@@ -24,3 +24,12 @@ camera:  # NYU's Kinect v1
   distance: [0.5, 0.9]
   sensor: structured_light
 cube_mm: 300
+synth:
+  crop_px: 128
+  scale: [0.85, 1.15]
+  bone_jitter: 0.05
+  visible_tol_mm: 30
+  pose: {sigma: 0.55, rho: 0.7, uniform: 0.15}
+  placement: {roll: 140, turn: 50, flip: 0.3}
+  background: {kind: arm, clutter: 4}
+  noise: {model: structured_light}

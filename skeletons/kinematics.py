@@ -140,3 +140,35 @@ def fk_links(q: torch.Tensor, model: JointModel, root: torch.Tensor | None = Non
     if root is not None:
         poses = root.to(q)[..., None, :, :] @ poses
     return poses
+
+
+@dataclass(frozen=True)
+class LinkModel:
+    """URDF joints in their own frames, for kinematics with per-sample bone lengths.
+
+    origins: (L, 4, 4) joint origin of each link's parent joint (identity for the root);
+    axes: (L, 6) local unit screw (zero for fixed joints and the root); joint[l]: index of the
+    link's joint value in the JointModel's actuated order (-1: none); tree: the link tree.
+    """
+
+    origins: torch.Tensor
+    axes: torch.Tensor
+    joint: tuple[int, ...]
+    tree: Tree
+
+
+def fk_links_scaled(q: torch.Tensor, joints: JointModel, links: LinkModel, offset_scale: torch.Tensor,
+                    root: torch.Tensor | None = None) -> torch.Tensor:
+    """Link poses (..., L, 4, 4) with each joint origin's translation scaled by
+    ``offset_scale`` (..., L): ``G_l = G_parent(l) O_l(scaled) e^(axis_l q_l)``."""
+    dt, dev = q.dtype, q.device
+    vals = q.index_select(-1, joints.source.to(dev)) * joints.scale.to(dev, dt) + joints.offset.to(dev, dt)
+    vals = torch.cat([torch.zeros_like(vals[..., :1]), vals], -1)  # position 0: no joint
+    per_link = vals.index_select(-1, torch.tensor([j + 1 for j in links.joint], device=dev))
+    motion = exp(per_link[..., None] * links.axes.to(dev, dt))
+    origins = links.origins.to(dev, dt).expand(*offset_scale.shape, 4, 4).clone()
+    origins[..., :3, 3] = origins[..., :3, 3] * offset_scale[..., None].to(dt)
+    poses = compose(origins @ motion, links.tree)
+    if root is not None:
+        poses = root.to(dt)[..., None, :, :] @ poses
+    return poses

@@ -10,7 +10,7 @@ import numpy as np
 import torch
 import yourdfpy
 
-from skeletons.kinematics import JointModel, Tree
+from skeletons.kinematics import JointModel, LinkModel, Tree
 from skeletons.urdf import MOVABLE, URDFError
 
 
@@ -148,3 +148,19 @@ def _keypoint_parents(tree: LinkTree, kp_idx: Sequence[int], path: str) -> list[
                             "the first keypoint must be the root of the others")
         parents.append(pos[p] if p >= 0 else -1)
     return parents
+
+
+def link_model(tree: LinkTree) -> LinkModel:
+    """Local-frame joint model of every link (see :class:`LinkModel`)."""
+    actuated = [i for i, j in enumerate(tree.parent_joint) if j is not None and j.type in MOVABLE]
+    pos = {link: a for a, link in enumerate(actuated)}
+    axes = np.zeros((len(tree.names), 6))
+    for i in actuated:
+        j = tree.parent_joint[i]
+        axis = np.array([1.0, 0, 0]) if j.axis is None else np.asarray(j.axis, dtype=np.float64)
+        axis = axis / np.linalg.norm(axis)
+        axes[i] = np.concatenate([np.zeros(3), axis]) if j.type == "prismatic" else np.concatenate([axis, np.zeros(3)])
+    origins = np.stack([np.eye(4) if j is None else _origin(j) for j in tree.parent_joint])
+    return LinkModel(origins=torch.tensor(origins), axes=torch.tensor(axes),
+                     joint=tuple(pos.get(i, -1) for i in range(len(tree.names))),
+                     tree=Tree.from_parents(tree.parent_link))

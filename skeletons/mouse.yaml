@@ -13,3 +13,11 @@ camera:  # PrimeSense Carmine 1.09, top-mounted over the cage
   distance: [0.55, 0.75]
   sensor: structured_light
 cube_mm: 150
+synth:
+  crop_px: 128
+  scale: [0.85, 1.15]
+  bone_jitter: 0.06
+  visible_tol_mm: 25
+  placement: {yaw: 360, tilt: 12}
+  background: {kind: cage, floor_gap: [0.0, 0.003], walls: 0.5, wall_distance: [0.03, 0.1]}
+  noise: {model: structured_light}

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import torch
 
-from skeletons.kinematics import JointModel, Tree, fk_joints, fk_links, fk_twists
-from skeletons.model import default_keypoint_links, joint_model, link_tree
+from skeletons.kinematics import JointModel, LinkModel, Tree, fk_joints, fk_links, fk_links_scaled, fk_twists
+from skeletons.model import default_keypoint_links, joint_model, link_model, link_tree
 from skeletons.sidecar import Sidecar, load_sidecar
 from skeletons.urdf import MeshPolicy, ParsedURDF, URDFError, parse
 
@@ -39,6 +39,7 @@ class Skeleton:
     urdf: ParsedURDF
     joints: JointModel
     link_names: tuple[str, ...]
+    links: LinkModel
 
     @property
     def tree(self) -> Tree:
@@ -63,6 +64,15 @@ class Skeleton:
         if q.shape[-1:] != (len(self.dof_names),):
             raise ValueError(f"fk_links: expected joint values of shape (..., {len(self.dof_names)}), got {tuple(q.shape)}")
         return fk_links(q, self.joints, root)
+
+    def fk_links_scaled(self, q: torch.Tensor, offset_scale: torch.Tensor, root: torch.Tensor | None = None) -> torch.Tensor:
+        """Like :meth:`fk_links` with every joint origin's translation scaled per link,
+        offset_scale (..., L): shape variation (global size, bone lengths) for data synthesis."""
+        return fk_links_scaled(q, self.joints, self.links, offset_scale, root)
+
+    def keypoint_link_index(self) -> list[int]:
+        """Index in ``link_names`` of each keypoint's link."""
+        return [self.link_names.index(n) for n in self.keypoint_links]
 
     def sha256(self) -> str:
         """Digest of the URDF file (and sidecar), to tie data sets to the skeleton that made them."""
@@ -99,5 +109,5 @@ def load(name_or_path: str | os.PathLike, package_dirs: tuple[str | os.PathLike,
         name=path.stem, urdf_path=path, keypoints=tuple(names), keypoint_links=tuple(kp.values()),
         parents=tuple(parents), home=joints.home, subsets=subsets, dof_names=tuple(dof_names),
         limits=torch.tensor(limits, dtype=torch.float64).reshape(-1, 2), sidecar=sidecar,
-        urdf=parsed, joints=joints, link_names=tree.names,
+        urdf=parsed, joints=joints, link_names=tree.names, links=link_model(tree),
     )

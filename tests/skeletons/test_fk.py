@@ -189,3 +189,16 @@ def test_fk_rejects_wrong_shapes() -> None:
         skel.fk(torch.zeros(4, 6))
     with pytest.raises(ValueError, match=r"\(\.\.\., 8\)"):
         skel.fk_dof(torch.zeros(3, 7))
+
+
+@pytest.mark.parametrize("name", ["hand", "third_party"])
+def test_scaled_link_kinematics(name: str, third_party) -> None:
+    """Local-frame FK equals the spatial PoE at unit scale; a global scale s scales every point."""
+    skel = skeletons.load(name if name == "hand" else third_party)
+    q = _random_q(skel, 16, seed=11)
+    ones = torch.ones(16, len(skel.link_names), dtype=torch.float64)
+    root = lie.exp(torch.randn(16, 6, dtype=torch.float64))
+    assert (skel.fk_links_scaled(q, ones, root) - skel.fk_links(q, root)).abs().max() < 1e-12
+    if name == "hand":  # no prismatic joint, so a uniform scale is a similarity
+        big = skel.fk_links_scaled(q, 1.3 * ones)[..., :3, 3]
+        assert (big - 1.3 * skel.fk_links(q)[..., :3, 3]).abs().max() < 1e-12

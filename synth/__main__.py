@@ -1,0 +1,140 @@
+"""Labelled synthetic depth data from URDF skeletons.
+
+  python -m synth --object mouse --split train --n 1000 --out data/mouse/train [--workers 2] [key=value ...]
+  python -m synth all --object mouse [--size small]       every split of one object into data/<object>/
+  python -m synth preview DIR [--n 16] [--out PNG]        PNG grid with the projected skeleton
+  python -m synth verify DIR                               check every shard against the manifest
+  python -m synth render URDF [--n 16]                     any URDF: a small data set and a preview grid
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import skeletons
+from synth.generate import Job, generate
+from synth.preview import write_preview
+from synth.settings import settings_for
+from synth.shards import DataError, verify
+
+# Paper sizes (train / test) plus a validation split; "small" is for quick work on a laptop.
+SIZES = {
+    "full": {"mouse": (104096, 2000, 4125), "fish": (95104, 2000, 1820), "hand": (72757, 2000, 8252)},
+    "small": {"mouse": (4000, 500, 500), "fish": (4000, 500, 500), "hand": (4000, 500, 500)},
+}
+FULL_FRAMES = {"full": 500, "small": 100}  # test_full: full frames for the detection path
+
+
+def _shards(text: str) -> tuple[int, int]:
+    lo, sep, hi = text.partition(":")
+    if not sep or not lo.isdigit() or not hi.isdigit():
+        raise argparse.ArgumentTypeError(f"--shards {text!r}: expected I:J, e.g. 0:10")
+    return int(lo), int(hi)
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", type=int, default=2, help="render processes (default 2)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--package-dir", action="append", default=[], help="folder holding package:// packages")
+    p.add_argument("--allow-outside", action="store_true", help="accept meshes outside the URDF's folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("overrides", nargs="*", help="generator settings, e.g. crop_px=96 noise.model=none")
+
+
+def _job(urdf: str, split: str, n: int, out: Path, args: argparse.Namespace, extra: Sequence[str] = ()) -> Job:
+    skel = skeletons.load(urdf, package_dirs=tuple(args.package_dir), allow_outside=args.allow_outside)
+    return Job(urdf, settings_for(skel, [*extra, *args.overrides]), split, n, out, args.seed,
+               tuple(args.package_dir), args.allow_outside)
+
+
+def cmd_generate(argv: Sequence[str]) -> int:
+    ap = argparse.ArgumentParser(prog="python -m synth", description="Render one split.")
+    ap.add_argument("--object", required=True, help="mouse, fish, hand or a path to a URDF")
+    ap.add_argument("--split", default="train")
+    ap.add_argument("--n", type=int, required=True)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--shards", type=_shards, help="render only shards I:J (array jobs on several machines)")
+    _common(ap)
+    args = ap.parse_args(argv)
+    manifest = generate(_job(args.object, args.split, args.n, args.out, args), args.workers, args.shards, not args.quiet)
+    left = sum(1 for s in manifest["shards"] if s["sha256"] is None)
+    print(f"{args.out}: {manifest['num_samples']} samples in {len(manifest['shards'])} shards"
+          + (f", {left} still to render" if left else ""))
+    return 0
+
+
+def cmd_all(argv: Sequence[str]) -> int:
+    ap = argparse.ArgumentParser(prog="python -m synth all", description="Render train, val, test and test_full.")
+    ap.add_argument("--object", required=True, choices=sorted(SIZES["full"]))
+    ap.add_argument("--size", default="full", choices=sorted(SIZES))
+    ap.add_argument("--root", type=Path, default=Path("data"))
+    _common(ap)
+    args = ap.parse_args(argv)
+    train, val, test = SIZES[args.size][args.object]
+    for split, n, extra in (("train", train, []), ("val", val, []), ("test", test, []),
+                            ("test_full", FULL_FRAMES[args.size], ["full_frame=true", "shard_size=100"])):
+        out = args.root / args.object / split
+        generate(_job(args.object, split, n, out, args, extra), args.workers, None, not args.quiet)
+        write_preview(out, out / "preview.png")
+        print(f"{out}: {n} samples, preview {out / 'preview.png'}")
+    return 0
+
+
+def cmd_preview(argv: Sequence[str]) -> int:
+    ap = argparse.ArgumentParser(prog="python -m synth preview")
+    ap.add_argument("folder", type=Path)
+    ap.add_argument("--n", type=int, default=16)
+    ap.add_argument("--out", type=Path)
+    args = ap.parse_args(argv)
+    out = args.out or args.folder / "preview.png"
+    write_preview(args.folder, out, args.n)
+    print(out)
+    return 0
+
+
+def cmd_verify(argv: Sequence[str]) -> int:
+    ap = argparse.ArgumentParser(prog="python -m synth verify")
+    ap.add_argument("folder", type=Path)
+    args = ap.parse_args(argv)
+    problems = verify(args.folder)
+    for line in problems:
+        print(line)
+    if not problems:
+        print(f"{args.folder}: every shard present and intact")
+    return 1 if problems else 0
+
+
+def cmd_render(argv: Sequence[str]) -> int:
+    ap = argparse.ArgumentParser(prog="python -m synth render", description="Preview any URDF as labelled depth.")
+    ap.add_argument("urdf")
+    ap.add_argument("--n", type=int, default=16)
+    ap.add_argument("--out", type=Path, help="split folder (default data/render/<urdf stem>)")
+    _common(ap)
+    args = ap.parse_args(argv)
+    out = args.out or Path("data") / "render" / Path(args.urdf).stem
+    generate(_job(args.urdf, "render", args.n, out, args, [f"shard_size={max(args.n, 1)}"]), 1, None, not args.quiet)
+    write_preview(out, out / "preview.png", args.n)
+    print(f"{out}: {args.n} samples, preview {out / 'preview.png'}")
+    return 0
+
+
+COMMANDS = {"all": cmd_all, "preview": cmd_preview, "verify": cmd_verify, "render": cmd_render}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    cmd = COMMANDS.get(argv[0]) if argv else None
+    try:
+        return cmd(argv[1:]) if cmd else cmd_generate(argv)
+    except (skeletons.URDFError, DataError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
