@@ -31,7 +31,14 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
-bench: bench-fk
+bench: bench-fk bench-synth
+
+synth: $(STAMP)
+	$(PY) -m synth all --object $(OBJECT) --size $(SIZE) --workers $(WORKERS)
+
+render: $(STAMP)
+	@test -n "$(URDF)" || { echo "usage: make render URDF=path/to/robot.urdf [N=16]"; exit 2; }
+	$(PY) -m synth render $(URDF) --n $(N)
 
 bench-fk: $(STAMP)
 	$(PY) -m bench.fk

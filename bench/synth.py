@@ -1,18 +1,23 @@
 """make bench-synth: labelled samples/s end to end (render, noise, write) per object with 2
 workers, region-of-interest rendering beside the naive path (the full 640x480 frame rendered and
-passed through the sensor model, then cropped), in the same run. 'steady' excludes worker start-up (timed from the first finished shard)."""
+passed through the sensor model, then cropped), in the same run. 'steady' excludes worker
+start-up (timed from the first finished shard)."""
 
 from __future__ import annotations
 
 import argparse
 import shutil
+import statistics
 import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 import skeletons
 from synth.generate import Job, generate
 from synth.settings import settings_for
+from synth.shards import Split
 
 
 def run(obj: str, n: int, shard: int, workers: int, roi: bool, root: Path) -> tuple[float, float]:
@@ -29,6 +34,24 @@ def run(obj: str, n: int, shard: int, workers: int, roi: bool, root: Path) -> tu
     first = stamps[0][0]
     steady = sum(c for _, c in stamps[1:]) / max(stamps[-1][0] - first, 1e-9)
     return wall, steady
+
+
+def reader_rate(folder: Path, batch: int = 256, repeats: int = 5) -> float:
+    """Random-access samples/s of the memory-mapped reader (warm page cache), median of runs."""
+    split = Split(folder)
+    rng = np.random.default_rng(0)
+    rates = []
+    for _ in range(repeats):
+        idx = rng.integers(0, len(split), 20 * batch)
+        t0 = time.perf_counter()
+        for i in range(0, len(idx), batch):
+            split.batch(idx[i : i + batch])
+        rates.append(len(idx) / (time.perf_counter() - t0))
+    single = rng.integers(0, len(split), 2000)
+    t0 = time.perf_counter()
+    for i in single:
+        split[int(i)]
+    return statistics.median(rates), len(single) / (time.perf_counter() - t0)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -48,6 +71,8 @@ def main(argv: list[str] | None = None) -> None:
                 res[roi] = run(obj, n, shard if roi else shard // 2, args.workers, roi, Path(tmp))
                 print(f"{obj:8s} {crop:5d} {'roi' if roi else 'naive':6s} {res[roi][0]:8.0f} {res[roi][1]:9.0f}")
             print(f"{obj:8s}       speed-up (steady) {res[True][1] / res[False][1]:.1f}x")
+            batched, single = reader_rate(Path(tmp) / f"{obj}-roi")
+            print(f"{obj:8s}       reader: {batched:,.0f} samples/s random batches of 256, {single:,.0f}/s one at a time")
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ synth:
   scale: [0.85, 1.15]
   bone_jitter: 0.05
   visible_tol_mm: 6
-  min_pixels: 60
+  min_fill: 0.002
   pose: {sigma: 0.45, rho: 0.85, uniform: 0.1}
   placement: {yaw: 360, tilt: 20}
   background: {kind: tank, floor_gap: [0.01, 0.08], walls: 0.3, wall_distance: [0.02, 0.1]}

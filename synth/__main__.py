@@ -59,7 +59,7 @@ def cmd_generate(argv: Sequence[str]) -> int:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--shards", type=_shards, help="render only shards I:J (array jobs on several machines)")
     _common(ap)
-    args = ap.parse_args(argv)
+    args = ap.parse_intermixed_args(argv)
     manifest = generate(_job(args.object, args.split, args.n, args.out, args), args.workers, args.shards, not args.quiet)
     left = sum(1 for s in manifest["shards"] if s["sha256"] is None)
     print(f"{args.out}: {manifest['num_samples']} samples in {len(manifest['shards'])} shards"
@@ -73,7 +73,7 @@ def cmd_all(argv: Sequence[str]) -> int:
     ap.add_argument("--size", default="full", choices=sorted(SIZES))
     ap.add_argument("--root", type=Path, default=Path("data"))
     _common(ap)
-    args = ap.parse_args(argv)
+    args = ap.parse_intermixed_args(argv)
     train, val, test = SIZES[args.size][args.object]
     for split, n, extra in (("train", train, []), ("val", val, []), ("test", test, []),
                             ("test_full", FULL_FRAMES[args.size], ["full_frame=true", "shard_size=100"])):
@@ -89,7 +89,7 @@ def cmd_preview(argv: Sequence[str]) -> int:
     ap.add_argument("folder", type=Path)
     ap.add_argument("--n", type=int, default=16)
     ap.add_argument("--out", type=Path)
-    args = ap.parse_args(argv)
+    args = ap.parse_intermixed_args(argv)
     out = args.out or args.folder / "preview.png"
     write_preview(args.folder, out, args.n)
     print(out)
@@ -99,7 +99,7 @@ def cmd_preview(argv: Sequence[str]) -> int:
 def cmd_verify(argv: Sequence[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m synth verify")
     ap.add_argument("folder", type=Path)
-    args = ap.parse_args(argv)
+    args = ap.parse_intermixed_args(argv)
     problems = verify(args.folder)
     for line in problems:
         print(line)
@@ -114,7 +114,7 @@ def cmd_render(argv: Sequence[str]) -> int:
     ap.add_argument("--n", type=int, default=16)
     ap.add_argument("--out", type=Path, help="split folder (default data/render/<urdf stem>)")
     _common(ap)
-    args = ap.parse_args(argv)
+    args = ap.parse_intermixed_args(argv)
     out = args.out or Path("data") / "render" / Path(args.urdf).stem
     generate(_job(args.urdf, "render", args.n, out, args, [f"shard_size={max(args.n, 1)}"]), 1, None, not args.quiet)
     write_preview(out, out / "preview.png", args.n)

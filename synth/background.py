@@ -56,12 +56,13 @@ def arm_and_clutter(rng: np.random.Generator, bg: Background, root: np.ndarray, 
     r = scale * rng.uniform(*bg.arm_radius)
     shapes: Shapes = {"cylinder": [], "box": [], "sphere": []}
     rot = _frame(axis, rng)
-    shapes["cylinder"].append(_shape(rot, start + axis * bg.arm_length / 2, np.array([r, r * rng.uniform(0.8, 1.0), bg.arm_length])))
+    size = np.array([r, r * rng.uniform(0.8, 1.0), bg.arm_length])
+    shapes["cylinder"].append(_shape(rot, start + axis * bg.arm_length / 2, size))
     shapes["sphere"].append(_shape(rot, start + axis * 0.01, np.array([r * 1.1, r * 1.1, r * 1.3])))  # wrist
     if rng.random() < 0.5:
         depth = rng.uniform(0.25, 0.5)
-        shapes["box"].append(_shape(_frame(np.array([0, 0, 1.0]), rng), target + np.array([0, 0, depth]) + np.r_[rng.uniform(-0.2, 0.2, 2), 0],
-                                    np.array([0.4, 0.6, 0.2])))
+        where = target + np.r_[rng.uniform(-0.2, 0.2, 2), depth]
+        shapes["box"].append(_shape(_frame(np.array([0, 0, 1.0]), rng), where, np.array([0.4, 0.6, 0.2])))  # a torso
     for _ in range(rng.integers(0, bg.clutter + 1)):
         kind = "box" if rng.random() < 0.6 else "sphere"
         size = rng.uniform(0.02, 0.15, 3) if kind == "box" else np.full(3, rng.uniform(0.02, 0.08))

@@ -122,7 +122,7 @@ class SampleMaker:
         uv = project(kc, p.keypoints)
         vis = self.visibility(clean, uv, p.keypoints[:, 2])
         near_obj = np.abs(clean - center[2]) < self.cube / 2
-        if vis.mean() < s.min_visible or near_obj.sum() < s.min_pixels:
+        if vis.mean() < s.min_visible or near_obj.mean() < s.min_fill:
             return None  # occluded or too small
         if s.roi_render:
             noisy = apply_noise(clean, kc, s.noise, rng, s.crop_px / box.size)

@@ -14,7 +14,7 @@ import trimesh
 
 from skeletons import Skeleton, URDFError
 from synth.camera import Intrinsics
-from synth.gl import pyrender, renderer
+from synth.gl import pixel_offset, pyrender, renderer
 
 # pyrender's camera looks down -z with y up; ours (OpenCV) looks down +z with y down.
 GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -111,10 +111,9 @@ class DepthScene:
         for i, v in enumerate(self.visuals):
             groups.setdefault(id(v.mesh), (v.mesh, []))[1].append(i)
         self.groups = [_Group(m, idx) for m, idx in groups.values()]
-        self.order = np.concatenate([g.members for g in self.groups])
         starts = np.cumsum([0] + [len(g.vertices) * len(g.members) for g in self.groups])
-        self.object_faces = np.concatenate([g.faces_for(len(g.members), int(s0)) for g, s0 in zip(self.groups, starts, strict=False)])
-        self.n_object_vertices = int(starts[-1])
+        self.object_faces = np.concatenate(
+            [g.faces_for(len(g.members), int(s0)) for g, s0 in zip(self.groups, starts[:-1], strict=True)])
         self.background_groups = {k: _Group(unit(k), []) for k in ("box", "cylinder", "sphere")}
         self.scene = pyrender.Scene()
         self.camera = pyrender.IntrinsicsCamera(1.0, 1.0, 0.0, 0.0, znear=0.05, zfar=10.0)
@@ -146,6 +145,7 @@ class DepthScene:
             self.scene.remove_node(self.node)
         self.node = self.scene.add(pyrender.Mesh([prim]))
         cam = self.camera
-        cam.fx, cam.fy, cam.cx, cam.cy = k.fx, k.fy, k.cx + 0.5, k.cy + 0.5  # pyrender: pixel edges at integers
+        dx, dy = pixel_offset()  # pyrender puts pixel edges at integers; the rasteriser adds its own offset
+        cam.fx, cam.fy, cam.cx, cam.cy = k.fx, k.fy, k.cx + 0.5 + dx, k.cy + 0.5 + dy
         cam.znear, cam.zfar = near, far
         return renderer(k.width, k.height).render(self.scene, flags=pyrender.RenderFlags.DEPTH_ONLY)

@@ -90,7 +90,7 @@ class SynthSettings:
     background: Background = field(default_factory=Background)
     full_frame: bool = False  # also store the full noisy frame (detection path of inference)
     roi_render: bool = True  # False: render the full frame, then crop (the naive path, for benchmarks)
-    min_pixels: int = 150
+    min_fill: float = 0.008  # least fraction of the crop that the object (within the cube) covers
     min_visible: float = 0.3
     visible_tol_mm: float = 25.0
     shard_size: int = 1000
@@ -148,7 +148,7 @@ def settings_for(skel: Skeleton, overrides: list[str] = ()) -> SynthSettings:
         raw.setdefault("cube_mm", skel.sidecar.cube_mm)
     else:
         extent = float((skel.home.max(0).values - skel.home.min(0).values).norm())
-        raw.setdefault("cube_mm", max(1500.0 * extent, 30.0))
+        raw.setdefault("cube_mm", max(1150.0 * extent, 30.0))  # the home pose spans most of the cube
     for text in overrides:
         path, value = _parse_override(text)
         node = raw

@@ -77,16 +77,25 @@ def plan(n: int, shard_size: int) -> list[int]:
     return counts + ([n % shard_size] if n % shard_size else [])
 
 
+def _differences(old: Any, new: Any, where: str) -> list[str]:
+    """Leaf keys whose values differ, as 'key: stored vs new'."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        return [d for k in sorted(set(old) | set(new)) for d in _differences(old.get(k), new.get(k), f"{where}.{k}")]
+    return [] if old == new else [f"{where}: {old!r} stored vs {new!r} now"]
+
+
 def write_manifest(folder: Path, header: dict[str, Any], counts: list[int]) -> dict[str, Any]:
     """Create the manifest, or check that an existing one was made with the same settings."""
     path = folder / MANIFEST
     manifest = {"format": FORMAT, **header, "num_samples": sum(counts),
                 "shards": [{"name": shard_name(k), "count": c, "sha256": None} for k, c in enumerate(counts)]}
+    manifest = json.loads(json.dumps(manifest))  # tuples -> lists, as stored
     if path.is_file():
         old = json.loads(path.read_text())
         for key in ("format", *header, "num_samples"):
-            if old.get(key) != manifest.get(key):
-                raise DataError(f"{path}: {key} differs from this run's ({old.get(key)!r} vs {manifest.get(key)!r}); "
+            diff = _differences(old.get(key), manifest.get(key), key)
+            if diff:
+                raise DataError(f"{path}: made with other settings ({'; '.join(diff[:3])}); "
                                 "use another --out or remove the folder")
         return old
     folder.mkdir(parents=True, exist_ok=True)
