@@ -140,7 +140,7 @@ def fish() -> str:
 
     bones = []
     for k in range(1, FISH_SEGMENTS + 1):
-        dofs = [DofSpec("yaw", (0, 0, 1), -0.35, 0.35), DofSpec("pitch", (0, 1, 0), -0.12, 0.12)]
+        dofs = [DofSpec("yaw", (0, 0, 1), -0.35, 0.35), DofSpec("pitch", (0, 1, 0), -0.05, 0.05)]
         vis = [segment(k)] if k < FISH_SEGMENTS else [Ellipsoid((-0.0028, 0, 0), (0.003, 0.00025, 0.0032))]
         bones.append(Bone(names[k], names[k - 1], (-step, 0, 0), dofs, vis))
     return urdf_text("fish", names[0], [segment(0)], bones)

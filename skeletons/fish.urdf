@@ -26,7 +26,7 @@
     <child link="s01"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s02_yaw_link">
   </link>
@@ -48,7 +48,7 @@
     <child link="s02"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s03_yaw_link">
   </link>
@@ -70,7 +70,7 @@
     <child link="s03"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s04_yaw_link">
   </link>
@@ -92,7 +92,7 @@
     <child link="s04"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s05_yaw_link">
   </link>
@@ -114,7 +114,7 @@
     <child link="s05"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s06_yaw_link">
   </link>
@@ -136,7 +136,7 @@
     <child link="s06"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s07_yaw_link">
   </link>
@@ -158,7 +158,7 @@
     <child link="s07"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s08_yaw_link">
   </link>
@@ -180,7 +180,7 @@
     <child link="s08"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s09_yaw_link">
   </link>
@@ -202,7 +202,7 @@
     <child link="s09"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s10_yaw_link">
   </link>
@@ -224,7 +224,7 @@
     <child link="s10"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s11_yaw_link">
   </link>
@@ -246,7 +246,7 @@
     <child link="s11"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s12_yaw_link">
   </link>
@@ -268,7 +268,7 @@
     <child link="s12"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s13_yaw_link">
   </link>
@@ -290,7 +290,7 @@
     <child link="s13"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s14_yaw_link">
   </link>
@@ -312,7 +312,7 @@
     <child link="s14"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s15_yaw_link">
   </link>
@@ -334,7 +334,7 @@
     <child link="s15"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s16_yaw_link">
   </link>
@@ -356,7 +356,7 @@
     <child link="s16"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s17_yaw_link">
   </link>
@@ -378,7 +378,7 @@
     <child link="s17"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s18_yaw_link">
   </link>
@@ -400,7 +400,7 @@
     <child link="s18"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s19_yaw_link">
   </link>
@@ -422,7 +422,7 @@
     <child link="s19"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
   <link name="s20_yaw_link">
   </link>
@@ -444,6 +444,6 @@
     <child link="s20"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.12" upper="0.12" effort="1" velocity="1"/>
+    <limit lower="-0.05" upper="0.05" effort="1" velocity="1"/>
   </joint>
 </robot>

@@ -76,7 +76,8 @@ def cmd_all(argv: Sequence[str]) -> int:
     args = ap.parse_intermixed_args(argv)
     train, val, test = SIZES[args.size][args.object]
     for split, n, extra in (("train", train, []), ("val", val, []), ("test", test, []),
-                            ("test_full", FULL_FRAMES[args.size], ["full_frame=true", "shard_size=100"])):
+                            ("test_full", FULL_FRAMES[args.size], ["full_frame=true"])):
+        extra = [f"shard_size={min(1000, max(50, -(-n // 8)))}", *extra]  # from n alone: same bytes for any --workers
         out = args.root / args.object / split
         generate(_job(args.object, split, n, out, args, extra), args.workers, None, not args.quiet)
         write_preview(out, out / "preview.png")
