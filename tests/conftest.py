@@ -78,3 +78,20 @@ def write_third_party(root: Path, mimic: bool = True) -> Path:
 def third_party(tmp_path: Path) -> Path:
     """Path of a third-party-style URDF (package:// meshes, prismatic and mimic joints, no sidecar)."""
     return write_third_party(tmp_path / "ws")
+
+
+@pytest.fixture(scope="session")
+def tiny_data(tmp_path_factory) -> Path:
+    """A small mouse data set: <root>/mouse/{train,val,test,test_full} (crop 48 px, headings within
+    +-45 degrees, 320 + 64 + 32 samples, 6 full frames)."""
+    import skeletons
+    from synth.generate import Job, generate
+    from synth.settings import settings_for
+
+    root = tmp_path_factory.mktemp("data")
+    settings = settings_for(skeletons.load("mouse"), ["crop_px=48", "shard_size=160", "placement.yaw=90"])
+    for split, n in (("train", 320), ("val", 64), ("test", 32)):
+        generate(Job("mouse", settings, split, n, root / "mouse" / split), workers=1, progress=False)
+    full = settings_for(skeletons.load("mouse"), ["crop_px=48", "shard_size=6", "placement.yaw=90", "full_frame=true"])
+    generate(Job("mouse", full, "test_full", 6, root / "mouse" / "test_full"), workers=1, progress=False)
+    return root

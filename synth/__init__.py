@@ -1,0 +1,1 @@
+"""Labelled synthetic depth data: rendering, sensor noise, shards and the reader."""

@@ -1,0 +1,98 @@
+"""Inference on full frames, bad inputs, the evaluation report and ONNX export on tiny runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from infer.estimator import PoseEstimator
+from infer.evaluate import evaluate
+from infer.export import export_onnx
+from synth.camera import Intrinsics
+from synth.shards import Split
+from train.config import resolve
+from train.loop import train
+from train.seq import train_seq
+
+
+@pytest.fixture(scope="module")
+def runs(tiny_data: Path, tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("runs")
+    for method in ("baseline", "para"):
+        train(resolve("mouse", method, "tiny", [f"data={tiny_data}", f"runs={root}", "steps=300", "eval_every=300"]), progress=False)
+    train_seq(resolve("mouse", "seq", "tiny", [f"data={tiny_data}", f"runs={root}", "steps=300"]), progress=False)
+    return root
+
+
+def _camera(split: Split) -> Intrinsics:
+    cam = split.manifest["settings"]["camera"]
+    return Intrinsics(cam["fx"], cam["fy"], cam["cx"], cam["cy"], cam["width"], cam["height"])
+
+
+def test_estimate_recovers_rendered_full_frames(runs: Path, tiny_data: Path) -> None:
+    est = PoseEstimator.load(runs / "mouse" / "para-tiny")
+    split = Split(tiny_data / "mouse" / "test_full")
+    k = _camera(split)
+    errs = []
+    for i in range(len(split)):
+        s = split[i]
+        res = est.estimate(s["full"], k)
+        assert res.found, res.reason
+        assert np.linalg.norm(res.center - s["keypoints"].mean(0)) < 60  # detection found the mouse
+        errs.append(np.linalg.norm(res.keypoints - s["keypoints"], axis=-1).mean())
+    assert np.mean(errs) < 45, errs  # mm; loose, for a tiny model
+    batch = est.estimate_batch([split[0]["full"], split[1]["full"].astype(np.float32)], [k, k])
+    assert np.allclose(batch[0].keypoints, est.estimate(split[0]["full"], k).keypoints, atol=1e-3)
+
+
+@pytest.mark.parametrize("bad,match", [
+    (np.zeros((480, 640), np.int8), "dtype int8"),
+    (np.zeros((480, 640, 3), np.uint16), "shape"),
+    (np.full((480, 640), np.nan, np.float32), "NaN or inf"),
+    (np.full((480, 640), np.inf), "NaN or inf"),
+    ([[1, 2], [3, 4]], "numpy array"),
+])
+def test_bad_frames_are_clear_errors(runs: Path, bad, match: str) -> None:
+    est = PoseEstimator.load(runs / "mouse" / "para-tiny")
+    with pytest.raises(ValueError, match=match):
+        est.estimate(bad, (570.0, 570.0, 320.0, 240.0))
+
+
+def test_empty_frames_say_no_object(runs: Path) -> None:
+    est = PoseEstimator.load(runs / "mouse" / "para-tiny")
+    k = (570.0, 570.0, 320.0, 240.0)
+    zero = est.estimate(np.zeros((480, 640), np.uint16), k)
+    assert not zero.found and "all-zero" in zero.reason
+    far = est.estimate(np.full((480, 640), 9000, np.uint16), k)
+    assert not far.found and "no object" in far.reason
+
+
+@pytest.mark.parametrize("intr,match", [
+    (None, "missing"), ({"fx": 570.0}, "missing"), ((-5.0, 570.0, 320.0, 240.0), "positive finite"),
+    ((570.0, 570.0, 5000.0, 240.0), "far outside"), (Intrinsics(570, 570, 320, 240, 320, 240), "made for 320x240"),
+])
+def test_bad_intrinsics_are_clear_errors(runs: Path, intr, match: str) -> None:
+    est = PoseEstimator.load(runs / "mouse" / "para-tiny")
+    with pytest.raises(ValueError, match=match):
+        est.estimate(np.full((480, 640), 600, np.uint16), intr)
+
+
+def test_eval_writes_every_report_file(runs: Path, tiny_data: Path, tmp_path: Path) -> None:
+    res = evaluate("mouse", runs, tiny_data, tmp_path, "tiny")
+    folder = tmp_path / "mouse"
+    for name in ("report.md", "results.json", "cdf_max.png", "cdf_mean.png", "per_keypoint.png", "gallery.png",
+                 "worst.png", "seq_refinement.png"):
+        assert (folder / name).stat().st_size > 200, name
+    assert set(res["methods"]) == {"baseline", "para", "seq"}
+    for r in res["methods"].values():
+        assert r["fps_batch1"] > 0 and r["full_frames"]["frames"] == 6 and np.isfinite(r["mean_mm"])
+    text = (folder / "report.md").read_text()
+    assert "| deep-L2S-seq |" in text and "| CNN-baseline |" in text
+
+
+@pytest.mark.parametrize("method", ["para", "seq"])
+def test_onnx_matches_torch(runs: Path, tmp_path: Path, method: str) -> None:
+    out = export_onnx(runs / "mouse" / f"{method}-tiny", tmp_path / f"{method}.onnx", batch=3)
+    assert out["max_abs_diff"] < 1e-4, out

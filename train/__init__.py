@@ -1,0 +1,1 @@
+"""Training: preprocessing, networks, the FK layer, losses and the four methods."""

@@ -1,0 +1,77 @@
+"""Network-ready tensors from a synth split, and label-consistent augmentation on batches."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+import skeletons
+from synth.camera import Intrinsics
+from synth.shards import Split
+from train.config import Augment, TrainConfig
+from train.preprocess import crop_normalized, normalize_joints, refine_center
+
+
+def floor_of(cfg: TrainConfig) -> tuple[float, float] | None:
+    return (cfg.floor_band[0], cfg.floor_band[1]) if len(cfg.floor_band) == 2 else None
+
+
+@dataclass
+class Prepared:
+    """images (N, 1, R, R) in [-1, 1]; joints (N, T, 3) in cube units; centers (N, 3) mm; cube mm."""
+
+    images: torch.Tensor
+    joints: torch.Tensor
+    centers: torch.Tensor
+    cube_mm: float
+
+    def __len__(self) -> int:
+        return self.images.shape[0]
+
+    def subset(self, idx: torch.Tensor) -> Prepared:
+        return Prepared(self.images[idx], self.joints[idx], self.centers[idx], self.cube_mm)
+
+
+def prepare(folder: Path, skel: skeletons.Skeleton, cfg: TrainConfig, limit: int | None = None) -> Prepared:
+    """Refine each sample's centre by centre of mass (from its stored centroid, as inference
+    starts from its detection), crop the cube and normalise; keypoints to cube units."""
+    split = Split(folder, skeleton_sha256=skel.sha256())
+    cube = float(split.manifest["settings"]["cube_mm"])
+    n = len(split) if limit is None else min(limit, len(split))
+    data = split.batch(np.arange(n), keys=("depth", "keypoints", "center", "intrinsics"))
+    images = np.empty((n, 1, cfg.input_px, cfg.input_px), np.float32)
+    centers = np.empty((n, 3))
+    for i in range(n):
+        k = Intrinsics.from_array(data["intrinsics"][i])
+        c = refine_center(data["depth"][i], k, data["center"][i].astype(np.float64), cube, cfg.gate_mm, floor_of(cfg))
+        centers[i] = data["center"][i] if c is None else c
+        images[i, 0], _ = crop_normalized(data["depth"][i], k, centers[i], cube, cfg.input_px)
+    joints = normalize_joints(data["keypoints"].astype(np.float64), centers, cube)
+    return Prepared(torch.from_numpy(images), torch.from_numpy(joints).float(), torch.from_numpy(centers).float(), cube)
+
+
+def augment(images: torch.Tensor, joints: torch.Tensor, aug: Augment, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """In-plane rotation about the crop centre, scale and shift, applied to images and keypoints
+    alike (keypoint x, y follow the image; scale also scales depth offsets and z)."""
+    b = images.shape[0]
+    if aug.rotate == 0 and aug.scale == 0 and aug.shift == 0:
+        return images, joints
+    u = torch.rand(b, 4, generator=gen) * 2 - 1
+    theta = u[:, 0] * math.radians(aug.rotate)
+    s = 1 + u[:, 1] * aug.scale
+    t = u[:, 2:] * aug.shift * 2  # cube fraction -> normalised units (cube / 2)
+    cos, sin = torch.cos(theta), torch.sin(theta)
+    rot = torch.stack([torch.stack([cos, -sin], -1), torch.stack([sin, cos], -1)], -2)  # (B, 2, 2)
+    # keypoints: p' = s R p + t (x, y), z' = s z; image: sample output pixel q at R^-1 (q - t) / s
+    xy = s[:, None, None] * (joints[..., :2] @ rot.transpose(1, 2)) + t[:, None, :]
+    out_joints = torch.cat([xy, s[:, None, None] * joints[..., 2:]], -1)
+    inv = rot.transpose(1, 2) / s[:, None, None]
+    grid = F.affine_grid(torch.cat([inv, (-inv @ t[..., None])], -1), list(images.shape), align_corners=False)
+    warped = F.grid_sample(images, grid, mode="nearest", padding_mode="border", align_corners=False)
+    warped = torch.where(warped < 1, (warped * s[:, None, None, None]).clamp(-1, 1), warped)
+    return warped, out_joints

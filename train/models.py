@@ -1,0 +1,234 @@
+"""The four methods as torch modules: image (B, 1, R, R) [+ centre (B, 3) mm] -> keypoints
+(B, T, 3) in cube units. deep-L2S outputs SE(3) twists that forward kinematics turns into joints."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+import skeletons
+from skeletons.kinematics import Tree, compose, fk_joints, fk_twists
+from skeletons.lie import exp, transform_points
+from train.config import TrainConfig
+from train.nets import ConvNet
+
+FACING = torch.diag(torch.tensor([1.0, -1.0, -1.0], dtype=torch.float64))  # object z towards the camera
+
+
+def canonical_home(skel: skeletons.Skeleton, cube_mm: float) -> torch.Tensor:
+    """The home pose as the initial state in cube units: centred, facing the camera, (T, 3)."""
+    home = skel.home - skel.home.mean(0)
+    return (home @ FACING.T / (cube_mm / 2000.0)).float()
+
+
+class Baseline(nn.Module):
+    """CNN-baseline: direct regression of 3T coordinates."""
+
+    def __init__(self, cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float):
+        super().__init__()
+        self.trunk = ConvNet(cfg.net, cfg.input_px)
+        self.head = nn.Linear(self.trunk.out_features, 3 * skel.num_keypoints)
+        self.register_buffer("home", canonical_home(skel, cube_mm))
+        nn.init.zeros_(self.head.weight)
+        with torch.no_grad():
+            self.head.bias.copy_(self.home.flatten())
+
+    def forward(self, image: torch.Tensor, center: torch.Tensor | None = None) -> torch.Tensor:
+        return self.head(self.trunk(image)).view(image.shape[0], -1, 3)
+
+
+class DeepPrior(nn.Module):
+    """Deep Prior (Oberweger et al. 2015): CNN -> k-dim linear bottleneck -> 3T, the last layer
+    initialised from the PCA of training poses (components and mean)."""
+
+    def __init__(self, cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float):
+        super().__init__()
+        self.trunk = ConvNet(cfg.net, cfg.input_px)
+        k = min(cfg.pca_k, 3 * skel.num_keypoints)
+        self.bottleneck = nn.Linear(self.trunk.out_features, k)
+        self.prior = nn.Linear(k, 3 * skel.num_keypoints)
+
+    def init_pca(self, joints: torch.Tensor) -> None:
+        """Set the prior layer to the PCA of poses (N, T, 3): weight = components, bias = mean."""
+        x = joints.reshape(joints.shape[0], -1).double()
+        mean = x.mean(0)
+        _, _, vt = torch.linalg.svd(x - mean, full_matrices=False)
+        k = self.prior.in_features
+        comps = vt[:k]
+        if comps.shape[0] < k:
+            comps = torch.cat([comps, torch.zeros(k - comps.shape[0], comps.shape[1], dtype=comps.dtype)])
+        with torch.no_grad():
+            self.prior.weight.copy_(comps.T.float())
+            self.prior.bias.copy_(mean.float())
+
+    def encode(self, image: torch.Tensor) -> torch.Tensor:
+        return self.bottleneck(self.trunk(image))
+
+    def forward(self, image: torch.Tensor, center: torch.Tensor | None = None) -> torch.Tensor:
+        return self.prior(self.encode(image)).view(image.shape[0], -1, 3)
+
+
+def pivots(skel: skeletons.Skeleton, home: torch.Tensor) -> torch.Tensor:
+    """Where each keypoint's twist is expressed: its parent's home position (root: the origin)."""
+    return torch.stack([home[p] if p >= 0 else torch.zeros(3) for p in skel.parents])
+
+
+def about(xi: torch.Tensor, pivot: torch.Tensor) -> torch.Tensor:
+    """Twists (..., T, 6) given about pivot points (T, 3) -> the same motions about the origin:
+    ``Ad_{T(p)} (omega, nu) = (omega, nu + p x omega)``."""
+    w, nu = xi[..., :3], xi[..., 3:]
+    return torch.cat([w, nu + torch.cross(pivot.expand_as(w), w, dim=-1)], -1)
+
+
+class Para(nn.Module):
+    """deep-L2S-para: one CNN -> T twists -> forward kinematics (paper Eq. 4) from the home pose.
+
+    The network's twist coordinates are taken about each keypoint's parent (the joint the bone
+    turns about, :func:`about`) and the root's rotation is scaled up to reach any heading: the same
+    tangent vectors, better conditioned for regression."""
+
+    def __init__(self, cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float):
+        super().__init__()
+        self.trunk = ConvNet(cfg.net, cfg.input_px)
+        self.head = nn.Linear(self.trunk.out_features, 6 * skel.num_keypoints)
+        nn.init.zeros_(self.head.weight)
+        nn.init.zeros_(self.head.bias)  # zero twists: the home pose is the initial state
+        self.tree = Tree.from_parents(skel.parents)
+        self.register_buffer("home", canonical_home(skel, cube_mm))
+        self.register_buffer("pivot", pivots(skel, self.home))
+        scale = torch.full((skel.num_keypoints, 6), cfg.twist_scale)
+        scale[0, :3] = cfg.root_rotation_scale
+        self.register_buffer("scale", scale)
+
+    def twists(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, 1, R, R) -> (B, T, 6), about the origin of the home frame."""
+        raw = self.head(self.trunk(image)).view(image.shape[0], -1, 6)
+        return about(self.scale * raw, self.pivot)
+
+    def forward(self, image: torch.Tensor, center: torch.Tensor | None = None) -> torch.Tensor:
+        return fk_twists(self.twists(image), self.home, self.tree)
+
+
+class ParaDof(nn.Module):
+    """deep-L2S-para with the URDF's own joints: joint values within limits, a root twist and a
+    global log-scale (synthetic shapes vary in size), through ``Skeleton.fk_dof``."""
+
+    def __init__(self, cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float):
+        super().__init__()
+        self.skel = skel
+        d = len(skel.dof_names)
+        self.trunk = ConvNet(cfg.net, cfg.input_px)
+        self.head = nn.Linear(self.trunk.out_features, d + 7)
+        nn.init.zeros_(self.head.weight)
+        nn.init.zeros_(self.head.bias)
+        lo, hi = skel.limits[:, 0].float(), skel.limits[:, 1].float()
+        mid = torch.clamp(torch.zeros_like(lo), lo, hi)
+        self.register_buffer("q_mid", mid)
+        self.register_buffer("q_lo", lo)
+        self.register_buffer("q_hi", hi)
+        self.register_buffer("placement", (FACING / (cube_mm / 2000.0)).float())
+        self.register_buffer("center_home", skel.home.mean(0).float())
+        self.register_buffer("root_scale", torch.tensor([cfg.root_rotation_scale] * 3 + [cfg.twist_scale] * 3))
+        self.d = d
+
+    def forward(self, image: torch.Tensor, center: torch.Tensor | None = None) -> torch.Tensor:
+        out = self.head(self.trunk(image))
+        raw = out[:, : self.d]
+        q = torch.where(raw >= 0, self.q_mid + (self.q_hi - self.q_mid) * torch.tanh(raw),
+                        self.q_mid + (self.q_mid - self.q_lo) * torch.tanh(raw))
+        root, log_s = self.root_scale * out[:, self.d : self.d + 6], out[:, -1:]
+        pts = (fk_joints(q, self.skel.joints) - self.center_home) @ self.placement.T * torch.exp(log_s)[:, :, None]
+        return transform_points(exp(root)[:, None], pts)
+
+
+def patch_grid(points: torch.Tensor, center: torch.Tensor, cube_mm: float, patch: float, px: int) -> torch.Tensor:
+    """Sampling grid (B, px, px, 2) of a square of ``patch`` x cube around normalised points (B, 3)
+    in the crop of a cube centred at ``center`` (B, 3) mm (exact perspective, not weak)."""
+    h = cube_mm / 2
+    cz = center[:, 2]
+    z = cz + h * points[:, 2]
+    gx = (cz / h) * ((center[:, 0] + h * points[:, 0]) / z - center[:, 0] / cz)
+    gy = (cz / h) * ((center[:, 1] + h * points[:, 1]) / z - center[:, 1] / cz)
+    a = patch * cz / z
+    base = (torch.arange(px, dtype=points.dtype, device=points.device) + 0.5) * (2.0 / px) - 1  # pixel centres
+    xs = a[:, None] * base + gx[:, None]  # (B, px), what affine_grid makes, in plain ops (ONNX opset 17)
+    ys = a[:, None] * base + gy[:, None]
+    return torch.stack([xs[:, None, :].expand(-1, px, -1), ys[:, :, None].expand(-1, -1, px)], -1)
+
+
+class Seq(nn.Module):
+    """deep-L2S-seq: T stage CNNs in kinematic order. Stage t sees a local patch around its
+    parent's current estimate (the root stage: the object centre) and regresses dxi_t, applied as
+    ``g_{1:t} <- g_{1:t} e^dxi_t`` (paper Eq. 7); the initial state is para's prediction."""
+
+    def __init__(self, cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float, para: Para):
+        super().__init__()
+        self.para = para
+        for p in self.para.parameters():
+            p.requires_grad_(False)
+        self.stages = nn.ModuleList()
+        for _ in range(skel.num_keypoints):
+            trunk = ConvNet(cfg.seq.net, cfg.seq.input_px)
+            head = nn.Linear(trunk.out_features, 6)
+            nn.init.zeros_(head.weight)
+            nn.init.zeros_(head.bias)  # an untrained stage leaves the state as it is
+            self.stages.append(nn.Sequential(trunk, head))
+        self.parents = list(skel.parents)
+        self.tree = Tree.from_parents(skel.parents)
+        self.cube_mm, self.patch, self.px, self.scale = cube_mm, cfg.seq.patch, cfg.seq.input_px, cfg.twist_scale
+
+    def tree_transforms(self, local: torch.Tensor) -> torch.Tensor:
+        """Local transforms (B, T, 4, 4) -> accumulated g_{1:t} (B, T, 4, 4)."""
+        return compose(local, self.tree)
+
+    def keypoints(self, local: torch.Tensor) -> torch.Tensor:
+        """Local transforms (B, T, 4, 4) -> keypoints (B, T, 3)."""
+        return transform_points(self.tree_transforms(local), self.para.home)
+
+    def local_patch(self, image: torch.Tensor, center: torch.Tensor, local: torch.Tensor, t: int) -> torch.Tensor:
+        """Stage t's input (B, 1, px, px): depth re-centred on the parent's estimate."""
+        p = self.parents[t]
+        anchor = torch.zeros_like(center) if p < 0 else self.keypoints(local)[:, p]
+        grid = patch_grid(anchor, center, self.cube_mm, self.patch, self.px)
+        patch = nn.functional.grid_sample(image, grid, mode="nearest", padding_mode="border", align_corners=False)
+        recentred = ((patch - anchor[:, 2, None, None, None]) / self.patch).clamp(-1, 1)
+        return torch.where(patch < 1, recentred, patch)
+
+    def step(self, image: torch.Tensor, center: torch.Tensor, local: torch.Tensor, t: int) -> torch.Tensor:
+        """Apply stage t: new local transforms (B, T, 4, 4)."""
+        dxi = about(self.scale * self.stages[t](self.local_patch(image, center, local, t)), self.para.pivot[t])
+        upd = local[:, t] @ exp(dxi)
+        return torch.cat([local[:, :t], upd[:, None], local[:, t + 1:]], 1)
+
+    def initial(self, image: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            return exp(self.para.twists(image))
+
+    def forward(self, image: torch.Tensor, center: torch.Tensor | None = None, upto: int | None = None) -> torch.Tensor:
+        if center is None:
+            raise ValueError("Seq needs the crop centre (B, 3) in mm")
+        local = self.initial(image)
+        for t in range(len(self.stages) if upto is None else upto):
+            local = self.step(image, center, local, t)
+        return self.keypoints(local)
+
+
+def build(cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float, para: Para | None = None) -> nn.Module:
+    """The network of ``cfg.method``."""
+    if cfg.method == "seq":
+        return Seq(cfg, skel, cube_mm, para if para is not None else Para(cfg, skel, cube_mm))
+    return {"baseline": Baseline, "deepprior": DeepPrior, "para": Para, "para-dof": ParaDof}[cfg.method](cfg, skel, cube_mm)
+
+
+def keypoint_loss(pred: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:
+    """Paper Eq. 8: sum over keypoints of the l2 distance, mean over the batch; (B, T, 3)."""
+    dist = (pred - target).norm(dim=-1)
+    if weights is not None:
+        dist = dist * weights
+    return dist.sum(-1).mean()
+
+
+def mean_error_mm(pred: torch.Tensor, target: torch.Tensor, cube_mm: float) -> np.ndarray:
+    """Per-sample mean keypoint error (B,) in mm."""
+    return ((pred - target).norm(dim=-1).mean(-1) * cube_mm / 2).detach().cpu().numpy()

@@ -1,0 +1,107 @@
+"""Deep Prior preprocessing, one code path for training crops and full frames at inference.
+
+A depth image comes with its intrinsics; a stored crop is just a small frame with shifted
+intrinsics. The object centre is refined by centre of mass of the depth-gated pixels in a metric
+cube; the cube is projected to a square crop, resized, and depth inside the cube mapped to
+[-1, 1] (holes and everything behind to the far face, +1). Targets are ``(joints - centre) /
+(cube / 2)``.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from synth.camera import Intrinsics, crop_intrinsics, cube_box
+
+
+def _window(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float):
+    """The cube's image square: (depth window, u0, v0), clipped to the image."""
+    box = cube_box(k, center_mm, cube_mm)
+    h, w = depth_mm.shape
+    u0, v0 = max(int(np.floor(box.u0)), 0), max(int(np.floor(box.v0)), 0)
+    u1, v1 = min(int(np.ceil(box.u0 + box.size)), w), min(int(np.ceil(box.v0 + box.size)), h)
+    return depth_mm[v0:max(v1, v0), u0:max(u1, u0)].astype(np.float64), u0, v0
+
+
+def _points(win: np.ndarray, keep: np.ndarray, k: Intrinsics, u0: int, v0: int) -> np.ndarray:
+    v, u = np.nonzero(keep)
+    z = win[v, u]
+    return np.stack([(u + u0 - k.cx) * z / k.fx, (v + v0 - k.cy) * z / k.fy, z], 1)
+
+
+def fit_plane(points: np.ndarray, rng: np.random.Generator, iters: int = 64, tol: float = 4.0) -> tuple[np.ndarray, float]:
+    """RANSAC plane (unit normal n, offset d with n.x = d) through most of ``points`` (N, 3) mm,
+    the normal pointing to the camera (n_z < 0)."""
+    best, best_n, best_d = -1, np.array([0, 0, -1.0]), 0.0
+    idx = rng.integers(0, len(points), (iters, 3))
+    for a, b, c in idx:
+        n = np.cross(points[b] - points[a], points[c] - points[a])
+        norm = np.linalg.norm(n)
+        if norm < 1e-9:
+            continue
+        n = n / norm * (-1 if n[2] > 0 else 1)
+        d = n @ points[a]
+        count = int((np.abs(points @ n - d) < tol).sum())
+        if count > best:
+            best, best_n, best_d = count, n, d
+    return best_n, best_d
+
+
+def gated_points(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float,
+                 gate_mm: float, floor: tuple[float, float] | None = None) -> np.ndarray:
+    """Camera-frame points (N, 3) mm of the object in the cube around ``center_mm``.
+
+    ``floor`` None: depth within the cube and within ``gate_mm`` of the nearest such pixel (2nd
+    percentile; the hand is the nearest thing). ``floor`` (lo, hi): the dominant plane (cage floor,
+    tank bottom) is fitted and the points between lo and hi mm above it are kept.
+    """
+    win, u0, v0 = _window(depth_mm, k, center_mm, cube_mm)
+    inside = (win > 0) & (np.abs(win - center_mm[2]) < cube_mm / 2)
+    if inside.sum() < 10:
+        return np.zeros((0, 3))
+    pts = _points(win, inside, k, u0, v0)
+    pts = pts[np.linalg.norm(pts - center_mm, axis=1) < cube_mm / 3]  # a ball in the cube: less forearm, fewer walls
+    if len(pts) < 10:
+        return pts
+    if floor is None:
+        near = np.percentile(pts[:, 2], 2)
+        return pts[pts[:, 2] <= near + (gate_mm if gate_mm > 0 else cube_mm / 2)]
+    n, d = fit_plane(pts[:: max(1, len(pts) // 800)], np.random.default_rng(0), iters=32)
+    height = pts @ n - d
+    return pts[(height > floor[0]) & (height < floor[1])]
+
+
+def refine_center(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float,
+                  gate_mm: float, floor: tuple[float, float] | None = None, iters: int = 2) -> np.ndarray | None:
+    """Centre of mass of the object's points in the cube, iterated; None when the cube is empty."""
+    c = np.asarray(center_mm, dtype=np.float64)
+    for i in range(iters):
+        pts = gated_points(depth_mm, k, c, cube_mm, gate_mm, floor)
+        if len(pts) < 10:
+            return None if i == 0 else c
+        c = pts.mean(0)
+    return c
+
+
+def crop_normalized(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float,
+                    out_px: int) -> tuple[np.ndarray, Intrinsics]:
+    """The cube around ``center_mm`` as an ``out_px`` square image in [-1, 1], with its intrinsics."""
+    box = cube_box(k, center_mm, cube_mm)
+    s = out_px / box.size
+    m = np.array([[s, 0, -box.u0 * s - 0.5 + 0.5 * s], [0, s, -box.v0 * s - 0.5 + 0.5 * s]])
+    crop = cv2.warpAffine(depth_mm.astype(np.float32), m, (out_px, out_px), flags=cv2.INTER_NEAREST,
+                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    half = cube_mm / 2
+    img = np.where(crop > 0, np.clip((crop - center_mm[2]) / half, -1, 1), 1).astype(np.float32)
+    return img, crop_intrinsics(k, box, out_px)
+
+
+def normalize_joints(joints_mm: np.ndarray, center_mm: np.ndarray, cube_mm: float) -> np.ndarray:
+    """(..., T, 3) mm -> cube units: (joints - centre) / (cube / 2)."""
+    return (joints_mm - center_mm[..., None, :]) / (cube_mm / 2)
+
+
+def denormalize_joints(joints: np.ndarray, center_mm: np.ndarray, cube_mm: float) -> np.ndarray:
+    """Inverse of :func:`normalize_joints`."""
+    return joints * (cube_mm / 2) + center_mm[..., None, :]

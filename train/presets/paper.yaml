@@ -1,0 +1,41 @@
+# paper: the networks of the paper's Tables 1-4, layer by layer (for a GPU).
+default:
+  batch: 128
+  lr: 0.0005
+  steps: 60000
+  eval_every: 2000
+mouse:  # Table 2 at 80 x 80 (no pooling); seq: Table 3 at 40 x 40
+  input_px: 80
+  floor_band: [4, 60]
+  net:
+    layers: [{out: 32, k: 7, stride: 2}, {out: 128, k: 7, stride: 1}]
+    fc: [2048, 128]
+  seq:
+    input_px: 40
+    patch: 0.5
+    steps: 20000
+    net: {layers: [{out: 16, k: 3, stride: 1}], fc: [1024, 128]}
+fish:  # AlexNet at 224 x 224; seq: Table 4 at 100 x 100
+  input_px: 224
+  floor_band: [3, 200]
+  net: {alexnet: true, fc: [4096, 4096]}
+  seq:
+    input_px: 100
+    patch: 0.45
+    steps: 10000
+    net:
+      layers: [{out: 128, k: 7, pool: 4}, {out: 128, k: 7, pool: 4}, {out: 128, k: 7, pool: 4}]
+      fc: [2048, 128]
+hand:  # Table 4 at 128 x 128; seq: Table 4 at 100 x 100
+  input_px: 128
+  gate_mm: 150
+  net:
+    layers: [{out: 128, k: 7, pool: 4}, {out: 128, k: 7, pool: 4}, {out: 128, k: 7, pool: 4}]
+    fc: [2048, 128]
+  seq:
+    input_px: 100
+    patch: 0.5
+    steps: 10000
+    net:
+      layers: [{out: 128, k: 7, pool: 4}, {out: 128, k: 7, pool: 4}, {out: 128, k: 7, pool: 4}]
+      fc: [2048, 128]

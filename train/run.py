@@ -1,0 +1,92 @@
+"""Run folders: weights (safetensors), config.json, resumable state, metrics.json.
+
+A run rebuilds its network from its own config.json, whatever the command line says. Nothing
+here unpickles arbitrary objects: weights are safetensors, optimiser state loads with
+``torch.load(weights_only=True)``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors.torch import load_file, save_file
+from torch import nn
+
+import skeletons
+from train.config import TrainConfig, from_dict
+
+WEIGHTS, CONFIG, STATE, METRICS, META = "weights.safetensors", "config.json", "state.pt", "metrics.json", "meta.json"
+
+
+class RunError(RuntimeError):
+    """A run folder that is missing pieces or does not match; the message names the file."""
+
+
+def run_dir(cfg: TrainConfig) -> Path:
+    name = f"{cfg.method}-{cfg.preset}" + (f"-{cfg.run_name}" if cfg.run_name else "")
+    return Path(cfg.runs) / cfg.object / name
+
+
+def _atomic(path: Path, write) -> None:
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def save_json(path: Path, obj: Any) -> None:
+    _atomic(path, lambda p: p.write_text(json.dumps(obj, indent=1)))
+
+
+def save_weights(model: nn.Module, folder: Path) -> None:
+    state = {k: v.detach().contiguous().clone() for k, v in model.state_dict().items()}
+    _atomic(folder / WEIGHTS, lambda p: save_file(state, str(p)))
+
+
+def load_weights(model: nn.Module, folder: Path) -> None:
+    path = folder / WEIGHTS
+    if not path.is_file():
+        raise RunError(f"{path}: no weights; train this run first")
+    state = load_file(str(path))
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise RunError(f"{path}: weights do not fit the network of its config.json "
+                       f"(missing {missing[:3]}, unexpected {unexpected[:3]})")
+
+
+def save_state(folder: Path, state: dict[str, Any]) -> None:
+    _atomic(folder / STATE, lambda p: torch.save(state, p))
+
+
+def load_state(folder: Path) -> dict[str, Any] | None:
+    path = folder / STATE
+    return torch.load(path, weights_only=True) if path.is_file() else None
+
+
+def load_config(folder: Path) -> TrainConfig:
+    path = Path(folder) / CONFIG
+    if not path.is_file():
+        raise RunError(f"{path}: not a run folder (no config.json)")
+    return from_dict(json.loads(path.read_text()), str(path))
+
+
+def load_model(folder: Path) -> tuple[TrainConfig, skeletons.Skeleton, nn.Module, float]:
+    """(config, skeleton, network with its weights, cube mm) of a finished or checkpointed run."""
+    from train.models import build
+
+    folder = Path(folder)
+    cfg = load_config(folder)
+    meta_path = folder / META
+    if not meta_path.is_file():
+        raise RunError(f"{meta_path}: missing; the run never started training")
+    meta = json.loads(meta_path.read_text())
+    skel = skeletons.load(meta["urdf"])
+    if skel.sha256() != meta["skeleton_sha256"]:
+        raise RunError(f"{meta_path}: trained on another version of {meta['urdf']}")
+    model = build(cfg, skel, meta["cube_mm"])
+    load_weights(model, folder)
+    model.eval()
+    return cfg, skel, model, float(meta["cube_mm"])
