@@ -31,7 +31,28 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
-bench: bench-fk bench-synth
+bench: bench-fk bench-synth bench-train bench-infer
+
+train: $(STAMP)
+	$(PY) -m train --object $(OBJECT) --method $(METHOD) --preset $(PRESET)
+
+eval: $(STAMP)
+	$(PY) -m infer eval --object $(OBJECT) --preset $(PRESET)
+
+# The main job: a small mouse data set, baseline, para and seq (fast preset), the report.
+demo: $(STAMP)
+	$(PY) -m synth all --object mouse --size small --workers $(WORKERS)
+	$(PY) -m train --object mouse --method baseline --preset fast
+	$(PY) -m train --object mouse --method para --preset fast
+	$(PY) -m train --object mouse --method seq --preset fast
+	$(PY) -m infer eval --object mouse --preset fast
+	@echo "report: reports/mouse/report.md"
+
+bench-train: $(STAMP)
+	$(PY) -m bench.train
+
+bench-infer: $(STAMP)
+	$(PY) -m bench.infer
 
 synth: $(STAMP)
 	$(PY) -m synth all --object $(OBJECT) --size $(SIZE) --workers $(WORKERS)

@@ -4,25 +4,18 @@ pytorch-kinematics on the same URDF, batch 4096, CPU, median of several runs."""
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 from collections.abc import Callable
 
 import pytorch_kinematics as pk
 import torch
 
 import skeletons
+from infer.timing import calls_per_second
 
 
 def poses_per_second(fn: Callable[[], object], batch: int, repeats: int) -> float:
     """Median throughput over ``repeats`` timed calls after one warm-up call."""
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return batch / statistics.median(times)
+    return batch * calls_per_second(fn, repeats)
 
 
 def main(argv: list[str] | None = None) -> None:

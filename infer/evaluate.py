@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import platform
-import statistics
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +24,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from infer.estimator import PoseEstimator  # noqa: E402
+from infer.timing import calls_per_second  # noqa: E402
 from synth.camera import Intrinsics, project  # noqa: E402
 from synth.preview import depth_to_colour, draw_skeleton  # noqa: E402
 from synth.shards import Split  # noqa: E402
@@ -60,13 +60,7 @@ def fps(est: PoseEstimator, data: Prepared, batch: int, repeats: int = 7) -> flo
     """Network frames/s at a batch size (median of timed repeats), 2 threads as configured."""
     images = data.images[:batch].repeat(max(1, batch // max(len(data), 1) + 1), 1, 1, 1)[:batch]
     centers = data.centers[:batch].repeat(max(1, batch // max(len(data), 1) + 1), 1)[:batch]
-    est.predict_crops(images, centers)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        est.predict_crops(images, centers)
-        times.append(time.perf_counter() - t0)
-    return batch / statistics.median(times)
+    return batch * calls_per_second(lambda: est.predict_crops(images, centers), repeats)
 
 
 def full_frames(est: PoseEstimator, folder: Path, limit: int = 200) -> dict[str, Any]:

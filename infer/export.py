@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import statistics
-import time
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +9,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from infer.timing import calls_per_second
 from train.run import load_model
 
 
@@ -49,16 +48,5 @@ def export_onnx(run: Path, out: Path, batch: int = 1) -> dict[str, Any]:
         ref = wrapper(image, center).numpy()
     got = sess.run(None, feed(batch))[0]
     return {"onnx": str(out), "max_abs_diff": float(np.abs(got - ref).max()),
-            "onnxruntime_fps_batch1": _fps(lambda: sess.run(None, feed(1))),
-            "torch_fps_batch1": _fps(lambda: wrapper(image[:1], center[:1]))}
-
-
-@torch.no_grad()
-def _fps(fn, repeats: int = 50) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1.0 / statistics.median(times)
+            "onnxruntime_fps_batch1": calls_per_second(lambda: sess.run(None, feed(1)), 50),
+            "torch_fps_batch1": calls_per_second(torch.no_grad()(lambda: wrapper(image[:1], center[:1])), 50)}
