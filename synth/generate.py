@@ -103,6 +103,9 @@ def generate(job: Job, workers: int = 1, shards: tuple[int, int] | None = None, 
             if on_shard:
                 on_shard(rec)
     elif tasks:
+        from synth.gl import gl_renderer_name  # the workers' renderer, named once here
+
+        log.info("OpenGL renderer: %s", gl_renderer_name())
         ctx = mp.get_context("spawn")
         with ctx.Pool(min(workers, len(tasks)), initializer=_init, initargs=init_args) as pool:
             for rec in pool.imap_unordered(_render_shard, tasks):

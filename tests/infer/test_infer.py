@@ -96,3 +96,22 @@ def test_eval_writes_every_report_file(runs: Path, tiny_data: Path, tmp_path: Pa
 def test_onnx_matches_torch(runs: Path, tmp_path: Path, method: str) -> None:
     out = export_onnx(runs / "mouse" / f"{method}-tiny", tmp_path / f"{method}.onnx", batch=3)
     assert out["max_abs_diff"] < 1e-4, out
+
+
+def test_predict_cli_reads_16bit_png(runs: Path, tiny_data: Path, tmp_path: Path, capsys) -> None:
+    import json
+
+    import cv2
+
+    from infer.__main__ import main
+
+    s = Split(tiny_data / "mouse" / "test_full")[0]
+    frame = tmp_path / "frame.png"
+    cv2.imwrite(str(frame), s["full"])
+    assert main(["predict", str(frame), "--run", str(runs / "mouse" / "para-tiny")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["found"] and list(out["keypoints_mm"]) == ["head", "neck", "back", "hip", "tail_base"]
+    assert (tmp_path / "frame.overlay.png").is_file()
+    cv2.imwrite(str(tmp_path / "rgb.png"), np.zeros((8, 8, 3), np.uint8))
+    assert main(["predict", str(tmp_path / "rgb.png"), "--run", str(runs / "mouse" / "para-tiny")]) == 1
+    assert "expected a 16-bit depth PNG" in capsys.readouterr().err
