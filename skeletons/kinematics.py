@@ -16,23 +16,16 @@ from skeletons.lie import exp, transform_points
 
 @dataclass(frozen=True)
 class Tree:
-    """Parent structure of N nodes, parents before children, grouped by depth for batching.
-
-    parents[n] is the parent of node n (-1 for a root). levels[d] lists the nodes at depth d.
-    """
+    """Parent structure of N nodes, parents before children: parents[n] is n's parent (-1: a root)."""
 
     parents: tuple[int, ...]
-    levels: tuple[tuple[int, ...], ...]
 
     @staticmethod
     def from_parents(parents: Sequence[int]) -> Tree:
-        depth: list[int] = []
         for n, p in enumerate(parents):
             if p >= n:
                 raise ValueError(f"parents must precede children: node {n} has parent {p}")
-            depth.append(0 if p < 0 else depth[p] + 1)
-        levels = tuple(tuple(n for n, d in enumerate(depth) if d == lvl) for lvl in range(max(depth, default=-1) + 1))
-        return Tree(tuple(int(p) for p in parents), levels)
+        return Tree(tuple(int(p) for p in parents))
 
     def subtree(self, node: int) -> list[int]:
         """The node and all its descendants, in order."""
@@ -46,26 +39,16 @@ class Tree:
 def compose(local: torch.Tensor, tree: Tree) -> torch.Tensor:
     """Accumulate transforms down a tree: ``G_n = G_parent(n) @ local_n``.
 
-    local: (..., N, 4, 4) -> (..., N, 4, 4). One batched matmul per tree level.
+    local: (..., N, 4, 4) -> (..., N, 4, 4). One matmul per node, in order: measured faster than
+    batching by tree level (which must gather and concatenate per level) at batch 1 to 4096.
     """
     n = local.shape[-3]
     if n != len(tree.parents):
         raise ValueError(f"compose: {n} transforms for a tree of {len(tree.parents)} nodes")
-    eye = torch.eye(4, dtype=local.dtype, device=local.device).expand(*local.shape[:-3], 1, 4, 4)
-    acc = [eye]  # acc positions: 0 = identity, then nodes in level order
-    pos = {-1: 0}
-    count = 1
-    for level in tree.levels:
-        idx = torch.tensor(level, device=local.device)
-        par = torch.tensor([pos[tree.parents[i]] for i in level], device=local.device)
-        done = torch.cat(acc, -3) if len(acc) > 1 else eye
-        acc.append(done.index_select(-3, par) @ local.index_select(-3, idx))
-        for i in level:
-            pos[i] = count
-            count += 1
-    flat = torch.cat(acc, -3)
-    back = torch.tensor([pos[i] for i in range(n)], device=local.device)
-    return flat.index_select(-3, back)
+    g: list[torch.Tensor] = []
+    for t, p in enumerate(tree.parents):
+        g.append(local[..., t, :, :] if p < 0 else g[p] @ local[..., t, :, :])
+    return torch.stack(g, -3)
 
 
 def fk_twists(xi: torch.Tensor, home: torch.Tensor, tree: Tree) -> torch.Tensor:

@@ -187,9 +187,12 @@ class Seq(nn.Module):
         return transform_points(self.tree_transforms(local), self.para.home)
 
     def local_patch(self, image: torch.Tensor, center: torch.Tensor, local: torch.Tensor, t: int) -> torch.Tensor:
-        """Stage t's input (B, 1, px, px): depth re-centred on the parent's estimate."""
+        """Stage t's input (B, 1, px, px) in state ``local``: around its parent's estimate."""
         p = self.parents[t]
-        anchor = torch.zeros_like(center) if p < 0 else self.keypoints(local)[:, p]
+        return self.patch_at(image, center, torch.zeros_like(center) if p < 0 else self.keypoints(local)[:, p])
+
+    def patch_at(self, image: torch.Tensor, center: torch.Tensor, anchor: torch.Tensor) -> torch.Tensor:
+        """The local patch around normalised points (B, 3), depth re-centred on them."""
         grid = patch_grid(anchor, center, self.cube_mm, self.patch, self.px)
         patch = nn.functional.grid_sample(image, grid, mode="nearest", padding_mode="border", align_corners=False)
         recentred = ((patch - anchor[:, 2, None, None, None]) / self.patch).clamp(-1, 1)
@@ -206,12 +209,23 @@ class Seq(nn.Module):
             return exp(self.para.twists(image))
 
     def forward(self, image: torch.Tensor, center: torch.Tensor | None = None, upto: int | None = None) -> torch.Tensor:
+        """Para's state refined by stages 0..upto-1 (all by default) -> keypoints (B, T, 3).
+
+        Same result as applying :meth:`step` in order, in O(T): in kinematic order, g_{1:p} of
+        stage t's parent is final once stage p has run, so it is accumulated as the stages go."""
         if center is None:
             raise ValueError("Seq needs the crop centre (B, 3) in mm")
         local = self.initial(image)
-        for t in range(len(self.stages) if upto is None else upto):
-            local = self.step(image, center, local, t)
-        return self.keypoints(local)
+        home, n = self.para.home, len(self.stages) if upto is None else upto
+        g: list[torch.Tensor] = []
+        for t, p in enumerate(self.parents):
+            lt = local[:, t]
+            if t < n:
+                anchor = torch.zeros_like(center) if p < 0 else transform_points(g[p], home[p])
+                patch = self.patch_at(image, center, anchor)
+                lt = lt @ exp(about(self.scale * self.stages[t](patch), self.para.pivot[t]))
+            g.append(lt if p < 0 else g[p] @ lt)
+        return transform_points(torch.stack(g, 1), home)
 
 
 def build(cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float, para: Para | None = None) -> nn.Module:

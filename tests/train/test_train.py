@@ -179,3 +179,20 @@ def test_torchrun_trains_tiny_preset(tiny_data: Path, tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr[-2000:]
     metrics = json.loads((tmp_path / "mouse" / "para-tiny" / "metrics.json").read_text())
     assert metrics["steps"] == 4 and np.isfinite(metrics["val_mean_mm"])
+
+
+def test_seq_forward_equals_its_steps_in_order() -> None:
+    skel = skeletons.load("hand")
+    cfg = resolve("hand", "seq", "tiny")
+    model = Seq(cfg, skel, 300.0, Para(cfg, skel, 300.0))
+    torch.manual_seed(1)
+    for p in model.parameters():
+        torch.nn.init.normal_(p, std=0.2)
+    image = torch.rand(2, 1, cfg.input_px, cfg.input_px) * 2 - 1
+    center = torch.tensor([[10.0, -20.0, 600.0], [0.0, 5.0, 700.0]])
+    with torch.no_grad():
+        local = model.initial(image)
+        for t in range(skel.num_keypoints):
+            local = model.step(image, center, local, t)
+        assert torch.allclose(model(image, center), model.keypoints(local), atol=1e-5)
+        assert torch.allclose(model(image, center, upto=0), model.para(image), atol=1e-6)
