@@ -52,6 +52,8 @@ def arm_and_clutter(rng: np.random.Generator, bg: Background, root: np.ndarray, 
     axis0 = -root[:3, 1]
     bend = Rotation.from_rotvec(np.radians(bg.arm_bend_deg) * rng.uniform(-1, 1, 3) * np.array([1, 0.3, 1])).as_matrix()
     axis = root[:3, :3] @ bend @ root[:3, :3].T @ axis0
+    axis = axis + np.array([0.0, 0.0, max(0.0, 0.3 - axis[2])])  # the forearm leaves away from the camera:
+    axis /= np.linalg.norm(axis)  # the hand stays the nearest thing, as in NYU's frames
     start = root[:3, :3] @ (scale * np.array(bg.arm_start)) + root[:3, 3]
     r = scale * rng.uniform(*bg.arm_radius)
     shapes: Shapes = {"cylinder": [], "box": [], "sphere": []}
