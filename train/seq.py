@@ -9,6 +9,7 @@ t is paper Eq. 8 over keypoint t and its descendants, the keypoints its action m
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -23,14 +24,13 @@ import skeletons
 from skeletons.lie import exp
 from train.config import TrainConfig
 from train.data import Prepared
-from train.loop import batch_indices, evaluate, load_data, per_keypoint_mm, step_generator, write_meta
-from train.models import Para, Seq, keypoint_loss
+from train.loop import batch_indices, evaluate, load_data, per_keypoint_mm, step_generator, train, write_meta
+from train.models import Para, Seq, keypoint_loss, mean_error_mm
 from train.run import METRICS, load_config, load_weights, run_dir, save_json, save_weights
 
 
 def para_config(cfg: TrainConfig) -> TrainConfig:
-    import dataclasses
-
+    """The config of the para run that seq starts from."""
     return dataclasses.replace(cfg, method="para", run_name="")
 
 
@@ -39,8 +39,6 @@ def find_or_train_para(cfg: TrainConfig, data: tuple[Prepared, Prepared], progre
     pcfg = para_config(cfg)
     folder = run_dir(pcfg)
     if not (folder / METRICS).is_file():
-        from train.loop import train
-
         train(pcfg, progress=progress, data=data)
     if load_config(folder).input_px != cfg.input_px:
         raise RuntimeError(f"{folder}: para was trained at another input size than seq's config")
@@ -119,8 +117,7 @@ def fit(model: Seq, cfg: TrainConfig, train_set: Prepared, val_set: Prepared, ro
 
 @torch.no_grad()
 def evaluate_upto(model: Seq, data: Prepared, upto: int, batch: int = 256) -> np.ndarray:
-    from train.models import mean_error_mm
-
+    """Per-sample mean error (mm) after para and stages 0..upto-1."""
     return np.concatenate([mean_error_mm(model(data.images[i : i + batch], data.centers[i : i + batch], upto=upto),
                                          data.joints[i : i + batch], data.cube_mm) for i in range(0, len(data), batch)])
 
