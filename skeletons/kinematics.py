@@ -62,14 +62,6 @@ def fk_twists(xi: torch.Tensor, home: torch.Tensor, tree: Tree) -> torch.Tensor:
     return transform_points(g, home.to(xi))
 
 
-def sequential_update(xi: torch.Tensor, dxi: torch.Tensor, t: int) -> torch.Tensor:
-    """Paper Eq. 7: ``g_{1:t} <- g_{1:t} e^dxi``, i.e. ``e^xi_t <- e^xi_t e^dxi``; keypoint t and its
-    descendants move. Returns the new local transforms (..., T, 4, 4) from twists (..., T, 6)."""
-    local = exp(xi)
-    upd = local[..., t, :, :] @ exp(dxi)
-    return torch.cat([local[..., :t, :, :], upd[..., None, :, :], local[..., t + 1:, :, :]], -3)
-
-
 @dataclass(frozen=True)
 class JointModel:
     """URDF joints as spatial screw axes at home, compiled for :func:`fk_joints`.

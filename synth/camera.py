@@ -45,12 +45,6 @@ def project(k: Intrinsics, points: np.ndarray) -> np.ndarray:
     return np.stack([k.fx * points[..., 0] / z + k.cx, k.fy * points[..., 1] / z + k.cy], -1)
 
 
-def backproject(k: Intrinsics, depth: np.ndarray) -> np.ndarray:
-    """Depth image (H, W) in any unit -> points (H, W, 3) in the same unit (0 depth -> 0)."""
-    v, u = np.mgrid[0 : depth.shape[0], 0 : depth.shape[1]]
-    return np.stack([(u - k.cx) * depth / k.fx, (v - k.cy) * depth / k.fy, depth], -1)
-
-
 @dataclass(frozen=True)
 class CropBox:
     """Square window of a frame: top-left edge (u0, v0) and side ``size``, in frame pixels
