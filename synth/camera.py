@@ -1,11 +1,12 @@
 """Pinhole geometry in OpenCV convention (x right, y down, z forward): projection, metric-cube
-crops and the shifted intrinsics that render a crop directly. Pure numpy, shared by synth,
+crops and the shifted intrinsics that render a crop directly. numpy and OpenCV only, shared by synth,
 training crops and inference on full frames."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 
@@ -78,3 +79,11 @@ def frame_box_in_crop(k_frame: Intrinsics, k_crop: Intrinsics) -> CropBox:
     s = k_crop.fx / k_frame.fx
     size = k_crop.width / s
     return CropBox(k_frame.cx - (k_crop.cx + 0.5) / s, k_frame.cy - (k_crop.cy + 0.5) / s, size)
+
+
+def crop_from_frame(depth: np.ndarray, k: Intrinsics, box: CropBox, res: int) -> np.ndarray:
+    """Resample the square ``box`` of a full depth frame to ``res`` x ``res`` (nearest neighbour,
+    so no depth is invented across edges); outside the frame is 0."""
+    s = res / box.size
+    m = np.array([[s, 0, -box.u0 * s - 0.5 + 0.5 * s], [0, s, -box.v0 * s - 0.5 + 0.5 * s]], dtype=np.float64)
+    return cv2.warpAffine(depth, m, (res, res), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)

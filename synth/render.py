@@ -7,13 +7,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 import torch
 
 from skeletons import Skeleton
 from synth.background import arm_and_clutter, floor_and_walls
-from synth.camera import CropBox, Intrinsics, crop_intrinsics, cube_box, project
+from synth.camera import Intrinsics, crop_from_frame, crop_intrinsics, cube_box, project
 from synth.noise import apply_noise
 from synth.sampling import Draw, link_offset_scale, sample_draw
 from synth.scene import DepthScene
@@ -30,14 +29,6 @@ def frame_intrinsics(s: SynthSettings) -> Intrinsics:
 def to_mm16(depth_m: np.ndarray) -> np.ndarray:
     """Metres (0 = hole) -> uint16 millimetres, as depth cameras write them."""
     return np.clip(np.round(depth_m * 1000.0), 0, 65535).astype(np.uint16)
-
-
-def crop_from_frame(depth: np.ndarray, k: Intrinsics, box: CropBox, res: int) -> np.ndarray:
-    """Resample the square ``box`` of a full depth frame to ``res`` x ``res`` (nearest neighbour,
-    so no depth is invented across edges); outside the frame is 0."""
-    s = res / box.size
-    m = np.array([[s, 0, -box.u0 * s - 0.5 + 0.5 * s], [0, s, -box.v0 * s - 0.5 + 0.5 * s]], dtype=np.float64)
-    return cv2.warpAffine(depth, m, (res, res), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
 @dataclass

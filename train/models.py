@@ -198,10 +198,13 @@ class Seq(nn.Module):
         recentred = ((patch - anchor[:, 2, None, None, None]) / self.patch).clamp(-1, 1)
         return torch.where(patch < 1, recentred, patch)
 
+    def motion(self, t: int, patch: torch.Tensor) -> torch.Tensor:
+        """Stage t's action e^dxi_t (B, 4, 4) from its patch, dxi about t's parent (:func:`about`)."""
+        return exp(about(self.scale * self.stages[t](patch), self.para.pivot[t]))
+
     def step(self, image: torch.Tensor, center: torch.Tensor, local: torch.Tensor, t: int) -> torch.Tensor:
         """Apply stage t: new local transforms (B, T, 4, 4)."""
-        dxi = about(self.scale * self.stages[t](self.local_patch(image, center, local, t)), self.para.pivot[t])
-        upd = local[:, t] @ exp(dxi)
+        upd = local[:, t] @ self.motion(t, self.local_patch(image, center, local, t))
         return torch.cat([local[:, :t], upd[:, None], local[:, t + 1:]], 1)
 
     def initial(self, image: torch.Tensor) -> torch.Tensor:
@@ -222,8 +225,7 @@ class Seq(nn.Module):
             lt = local[:, t]
             if t < n:
                 anchor = torch.zeros_like(center) if p < 0 else transform_points(g[p], home[p])
-                patch = self.patch_at(image, center, anchor)
-                lt = lt @ exp(about(self.scale * self.stages[t](patch), self.para.pivot[t]))
+                lt = lt @ self.motion(t, self.patch_at(image, center, anchor))
             g.append(lt if p < 0 else g[p] @ lt)
         return transform_points(torch.stack(g, 1), home)
 

@@ -9,10 +9,9 @@ cube; the cube is projected to a square crop, resized, and depth inside the cube
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
-from synth.camera import Intrinsics, crop_intrinsics, cube_box
+from synth.camera import Intrinsics, crop_from_frame, crop_intrinsics, cube_box
 
 
 def _window(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float):
@@ -88,10 +87,7 @@ def crop_normalized(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, 
                     out_px: int) -> tuple[np.ndarray, Intrinsics]:
     """The cube around ``center_mm`` as an ``out_px`` square image in [-1, 1], with its intrinsics."""
     box = cube_box(k, center_mm, cube_mm)
-    s = out_px / box.size
-    m = np.array([[s, 0, -box.u0 * s - 0.5 + 0.5 * s], [0, s, -box.v0 * s - 0.5 + 0.5 * s]])
-    crop = cv2.warpAffine(depth_mm.astype(np.float32), m, (out_px, out_px), flags=cv2.INTER_NEAREST,
-                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    crop = crop_from_frame(depth_mm.astype(np.float32), k, box, out_px)
     half = cube_mm / 2
     img = np.where(crop > 0, np.clip((crop - center_mm[2]) / half, -1, 1), 1).astype(np.float32)
     return img, crop_intrinsics(k, box, out_px)

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from synth.camera import Intrinsics, crop_intrinsics, cube_box, frame_box_in_crop, project
+from synth.camera import Intrinsics, crop_from_frame, crop_intrinsics, cube_box, frame_box_in_crop, project
 from synth.noise import apply_noise, projector_shadow, ray_angle
 from synth.scene import DepthScene, unit
 from synth.settings import Noise
@@ -38,8 +38,6 @@ def test_pyrender_projection_matches_opencv_convention() -> None:
 
 def test_roi_render_equals_crop_of_full_frame() -> None:
     import skeletons
-    from synth.render import crop_from_frame
-
     scene = DepthScene(skeletons.load("mouse"))
     center = np.array([-0.05, 0.03, 0.65])
     shapes = {"sphere": [_sphere_scene(center + [0.01, 0, 0], 0.02)],
