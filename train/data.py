@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
+from safetensors.torch import load_file, save_file
 
 import skeletons
 from synth.camera import Intrinsics
@@ -37,12 +41,49 @@ class Prepared:
         return Prepared(self.images[idx], self.joints[idx], self.centers[idx], self.cube_mm)
 
 
-def prepare(folder: Path, skel: skeletons.Skeleton, cfg: TrainConfig, limit: int | None = None) -> Prepared:
+PREPARE_VERSION = 1  # bump when the crop path changes: cached tensors of older versions are ignored
+CACHE = "cache"
+
+
+def prepare(folder: Path, skel: skeletons.Skeleton, cfg: TrainConfig, limit: int | None = None,
+            cache: bool = True) -> Prepared:
     """Refine each sample's centre by centre of mass (from its stored centroid, as inference
-    starts from its detection), crop the cube and normalise; keypoints to cube units."""
+    starts from its detection), crop the cube and normalise; keypoints to cube units.
+
+    The result is cached in ``<split>/cache/`` under a key of the shards' checksums and the crop
+    settings, so the five methods of a table prepare each split once (RANSAC costs ~3 ms a frame)."""
     split = Split(folder, skeleton_sha256=skel.sha256())
-    cube = float(split.manifest["settings"]["cube_mm"])
     n = len(split) if limit is None else min(limit, len(split))
+    path = Path(folder) / CACHE / f"prepared-{_cache_key(split, cfg, n)}.safetensors"
+    if cache and path.is_file():
+        t = load_file(str(path))
+        return Prepared(t["images"], t["joints"], t["centers"], float(split.manifest["settings"]["cube_mm"]))
+    out = _prepare(split, cfg, n)
+    if cache:
+        _save_cache(path, out)
+    return out
+
+
+def _cache_key(split: Split, cfg: TrainConfig, n: int) -> str:
+    shards = [e.get("sha256") for e in split.manifest["shards"]]
+    key = {"v": PREPARE_VERSION, "shards": shards, "n": n, "px": cfg.input_px, "gate": cfg.gate_mm, "floor": floor_of(cfg)}
+    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _save_cache(path: Path, data: Prepared) -> None:
+    """Write atomically; a read-only data folder only loses the cache."""
+    try:
+        path.parent.mkdir(exist_ok=True)
+        tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+        save_file({"images": data.images.contiguous(), "joints": data.joints.contiguous(),
+                   "centers": data.centers.contiguous()}, str(tmp))
+        os.replace(tmp, path)
+    except OSError:
+        pass
+
+
+def _prepare(split: Split, cfg: TrainConfig, n: int) -> Prepared:
+    cube = float(split.manifest["settings"]["cube_mm"])
     data = split.batch(np.arange(n), keys=("depth", "keypoints", "center", "intrinsics"))
     images = np.empty((n, 1, cfg.input_px, cfg.input_px), np.float32)
     centers = np.empty((n, 3))

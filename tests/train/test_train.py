@@ -33,6 +33,19 @@ def prepared(tiny_data: Path):
     return prepare(tiny_data / "mouse" / "train", skel, cfg), prepare(tiny_data / "mouse" / "val", skel, cfg)
 
 
+def test_prepared_cache_returns_the_uncached_tensors(tiny_data: Path) -> None:
+    skel, folder = skeletons.load("mouse"), tiny_data / "mouse" / "val"
+    cfg = _cfg(tiny_data, Path("unused"))
+    fresh = prepare(folder, skel, cfg, cache=False)
+    prepare(folder, skel, cfg)  # writes the cache (or finds it)
+    cached = prepare(folder, skel, cfg)
+    for a, b in ((fresh.images, cached.images), (fresh.joints, cached.joints), (fresh.centers, cached.centers)):
+        assert torch.equal(a, b)
+    other = prepare(folder, skel, dataclasses.replace(cfg, input_px=cfg.input_px * 2))  # another key, not the stale file
+    assert other.images.shape[-1] == 2 * cfg.input_px
+    assert len(list((folder / "cache").glob("prepared-*.safetensors"))) >= 2
+
+
 def test_fk_layer_equals_skeleton_fk() -> None:
     skel = skeletons.load("hand")
     para = Para(resolve("hand", "para", "tiny"), skel, 300.0)
