@@ -14,7 +14,7 @@ WORKERS ?= 2
 N      ?= 16
 URDF   ?=
 
-.PHONY: setup test lint synth train eval render demo bench bench-fk bench-synth bench-train bench-infer clean
+.PHONY: setup test lint synth train eval render demo paper-table bench bench-fk bench-synth bench-train bench-infer clean
 
 setup: $(STAMP)
 
@@ -47,6 +47,12 @@ demo: $(STAMP)
 	$(PY) -m train --object mouse --method seq --preset fast
 	$(PY) -m infer eval --object mouse --preset fast
 	@echo "report: reports/mouse/report.md"
+
+# The paper's protocol on the synthetic benchmark: data, five methods per object, eval, RESULTS.md.
+# CPU default: fast preset and the "table" sizes (about an hour on 2 cores); PRESET=paper uses the paper's sizes.
+TABLE_SIZE ?= $(if $(filter paper,$(PRESET)),full,table)
+paper-table: $(STAMP)
+	$(PY) -m infer.paper_table --preset $(PRESET) --size $(TABLE_SIZE) --workers $(WORKERS)
 
 bench-train: $(STAMP)
 	$(PY) -m bench.train

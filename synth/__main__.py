@@ -24,9 +24,10 @@ from synth.shards import DataError, verify
 # Paper sizes (train / test) plus a validation split; "small" is for quick work on a laptop.
 SIZES = {
     "full": {"mouse": (104096, 2000, 4125), "fish": (95104, 2000, 1820), "hand": (72757, 2000, 8252)},
+    "table": {"mouse": (30000, 1000, 1000), "fish": (30000, 1000, 1000), "hand": (30000, 1000, 1000)},
     "small": {"mouse": (4000, 500, 500), "fish": (4000, 500, 500), "hand": (4000, 500, 500)},
 }
-FULL_FRAMES = {"full": 500, "small": 100}  # test_full: full frames for the detection path
+FULL_FRAMES = {"full": 500, "table": 200, "small": 100}  # test_full: full frames for the detection path
 
 
 def _shards(text: str) -> tuple[int, int]:

@@ -1,0 +1,199 @@
+"""python -m infer.paper_table [--preset fast] [--size table] [--objects mouse fish hand]
+
+The paper's protocol on the synthetic benchmark in one command (``make paper-table``): per object,
+render the data, train baseline, Deep Prior, para, para-dof and seq, evaluate on the test split,
+then write RESULTS.md (tables beside the paper's real-data figures, curves, overlays, FPS, the
+seq roll-in ablation, free against constrained twists) with the commit and each step's time.
+Every step is the command a user would type, run as a subprocess and timed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+OBJECTS = ("mouse", "fish", "hand")
+METHODS = ("baseline", "deepprior", "para", "para-dof", "seq")
+
+# The paper's Tables 5-7: mean keypoint error (mm) on its *real* data sets (mouse and fish of
+# Xu et al. 2016, NYU hand on 14 joints), not on this synthetic benchmark.
+PAPER = {
+    "mouse": {"Lie-X": 6.67, "Deep prior": 8.14, "CNN-baseline": 8.24, "deep-L2S-para": 7.92, "deep-L2S-seq": 6.35},
+    "fish": {"Lie-X": 0.68, "Deep prior": 0.79, "CNN-baseline": 0.78, "deep-L2S-para": 0.75, "deep-L2S-seq": 0.66},
+    "hand": {"CNNs (Tompson et al.)": 21.00, "Deep prior": 20.00, "Deep model (Zhou et al.)": 16.90,
+             "Feedback loop": 16.50, "Lie-X": 14.59, "CNN-baseline": 16.13, "deep-L2S-para": 15.84, "deep-L2S-seq": 14.15},
+}
+PAPER_NAME = {"baseline": "CNN-baseline", "deepprior": "Deep prior", "para": "deep-L2S-para", "seq": "deep-L2S-seq"}
+OUR_NAME = {"baseline": "CNN-baseline", "deepprior": "Deep Prior", "para": "deep-L2S-para (free twists)",
+            "para-dof": "deep-L2S-para (URDF joints)", "seq": "deep-L2S-seq"}
+SEQ_GAIN, SEQ_FPS = 0.85, 60.0  # the issue's targets: seq <= 0.85 x para, >= 60 FPS at batch 1
+
+
+@dataclass
+class Step:
+    name: str
+    argv: list[str]
+    seconds: float = 0.0
+    log: list[str] = field(default_factory=list)
+
+
+def run_step(step: Step, env: dict[str, str]) -> None:
+    """Run one command; its last output lines are kept for RESULTS.md; a failure stops the table."""
+    print(f"\n== {step.name}: {' '.join(step.argv)}", flush=True)
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, *step.argv], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    step.seconds = time.perf_counter() - t0
+    step.log = proc.stdout.strip().splitlines()[-3:]
+    print(proc.stdout[-2000:], flush=True)
+    print(f"== {step.name}: {step.seconds:.0f} s", flush=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"paper-table: step {step.name!r} failed (exit {proc.returncode}); see the output above")
+
+
+def plan(obj: str, preset: str, size: str, data: Path, runs: Path, results: Path, workers: int) -> list[Step]:
+    where = [f"data={data}", f"runs={runs}"]
+    steps = [Step(f"{obj}: synth", ["-m", "synth", "all", "--object", obj, "--size", size, "--root", str(data),
+                                    "--workers", str(workers), "--quiet"])]
+    steps += [Step(f"{obj}: train {m}", ["-m", "train", "--object", obj, "--method", m, "--preset", preset, "--quiet", *where])
+              for m in METHODS]
+    steps.append(Step(f"{obj}: eval", ["-m", "infer", "eval", "--object", obj, "--preset", preset, "--runs", str(runs),
+                                       "--data", str(data), "--out", str(results)]))
+    return steps
+
+
+def commit() -> str:
+    try:
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown (not a git checkout)"
+    return sha + (" (with uncommitted changes)" if dirty else "")
+
+
+def _f(x: float | None, nd: int = 2) -> str:
+    return "-" if x is None else f"{x:.{nd}f}"
+
+
+def object_section(obj: str, res: dict[str, Any], seq_metrics: dict[str, Any] | None, results: Path) -> tuple[list[str], list[str]]:
+    """RESULTS.md's section of one object, and its lines of the target check."""
+    m = res["methods"]
+    hand = obj == "hand"
+    metric = "nyu14_mean_mm" if hand else "mean_mm"
+    lines = [f"## {obj}", "",
+             f"Synthetic test split, {res['test_frames']} frames" + (" (the hand's figure is NYU's 14 joints, as the paper's Table 7)" if hand else "")
+             + ". Right-hand column: **the paper's figures on its real data set, another data set**: they show the trend, not a target.", "",
+             "| method | ours: mean (mm) | median (mm) | full frames (mm) | FPS b=1 (torch) | FPS b=64 | paper, real data (mm) |",
+             "|---|---|---|---|---|---|---|"]
+    for meth in METHODS:
+        if meth not in m:
+            continue
+        r, ff = m[meth], m[meth].get("full_frames") or {}
+        full = "-" if ff.get("mean_mm") is None else f"{ff['mean_mm']:.2f} ({ff['missed']}/{ff['frames']} missed)"
+        paper = PAPER[obj].get(PAPER_NAME.get(meth, ""))
+        lines.append(f"| {OUR_NAME[meth]} | {_f(r[metric])} | {_f(r['median_mm'])} | {full} | {r['fps_batch1']:.0f} | "
+                     f"{r['fps_batch64']:.0f} | {_f(paper)} |")
+    others = [f"{k} {v:.2f}" for k, v in PAPER[obj].items() if k not in PAPER_NAME.values()]
+    lines += ["", f"Other methods in the paper's table (real data): {', '.join(others)}.", ""]
+    rel = results.name + "/" + obj
+    lines += [f"![largest keypoint error per frame]({rel}/cdf_max.png) ![mean keypoint error per frame]({rel}/cdf_mean.png)", "",
+              f"Overlays (ground truth black, baseline blue, para red, seq green): ![gallery]({rel}/gallery.png)", "",
+              f"seq refining para keypoint by keypoint, the frame it improved most: ![seq]({rel}/seq_refinement.png)", "",
+              f"Worst frames per method: ![worst]({rel}/worst.png)", ""]
+    if seq_metrics:
+        ab = seq_metrics.get("rollin_ablation", {})
+        vals = ab.get("val_mean_mm", {})
+        if vals:
+            lines += [f"Seq roll-in ablation (validation split, {ab.get('steps_per_stage')} steps per stage, mean mm; "
+                      f"para alone {seq_metrics['para_val_mean_mm']:.2f}): "
+                      + ", ".join(f"{k} {v:.2f}" for k, v in vals.items()) + ".", ""]
+    checks = []
+    if "seq" in m and "para" in m:
+        ratio = m["seq"]["mean_mm"] / m["para"]["mean_mm"]
+        checks.append(f"| {obj} | seq / para <= {SEQ_GAIN} | {ratio:.3f} ({m['seq']['mean_mm']:.2f} / {m['para']['mean_mm']:.2f} mm) | "
+                      f"{'met' if ratio <= SEQ_GAIN else '**missed**'} |")
+    if "para" in m and "baseline" in m:
+        ok = m["para"]["mean_mm"] <= m["baseline"]["mean_mm"]
+        checks.append(f"| {obj} | para <= baseline | {m['para']['mean_mm']:.2f} vs {m['baseline']['mean_mm']:.2f} mm | "
+                      f"{'met' if ok else '**missed**'} |")
+    if "seq" in m:
+        f1 = m["seq"]["fps_batch1"]
+        checks.append(f"| {obj} | seq >= {SEQ_FPS:.0f} FPS, batch 1 | {f1:.0f} FPS | {'met' if f1 >= SEQ_FPS else '**missed**'} |")
+    return lines, checks
+
+
+def twists_section(all_res: dict[str, dict[str, Any]]) -> list[str]:
+    lines = ["## Free against constrained twists", "",
+             "deep-L2S-para with a free SE(3) twist per keypoint (the paper's) against the URDF's own joints within "
+             "their limits (plus a root twist and a global scale), same net, same data; test split mean mm.", "",
+             "| object | free twists | URDF joints | ratio |", "|---|---|---|---|"]
+    for obj, res in all_res.items():
+        m = res["methods"]
+        if "para" in m and "para-dof" in m:
+            a, b = m["para"]["mean_mm"], m["para-dof"]["mean_mm"]
+            lines.append(f"| {obj} | {a:.2f} | {b:.2f} | {b / a:.2f} |")
+    return lines + [""]
+
+
+def write_results(path: Path, args: argparse.Namespace, steps: list[Step], all_res: dict[str, dict[str, Any]],
+                  runs: Path, started: str) -> None:
+    total = sum(s.seconds for s in steps)
+    lines = ["# Results: the paper's tables on the synthetic benchmark", "",
+             f"Made by `make paper-table PRESET={args.preset}` (`python -m infer.paper_table --preset {args.preset} --size {args.size}`), "
+             f"started {started}, at commit `{commit()}`, on {platform.node() or 'this machine'} "
+             f"({os.cpu_count()} cores, {platform.processor() or platform.machine()}, no GPU unless stated). "
+             f"Whole run: **{total / 60:.1f} minutes**.", "",
+             "All figures of ours are on synthetic data from `synth/` (the paper's real data sets are not "
+             "redistributable); the paper's figures are quoted beside them for the trend only.", ""]
+    sections, checks = [], []
+    for obj, res in all_res.items():
+        seq_path = runs / obj / f"seq-{args.preset}" / "metrics.json"
+        s, c = object_section(obj, res, json.loads(seq_path.read_text()) if seq_path.is_file() else None, Path(args.results))
+        sections += s
+        checks += c
+    lines += ["## Targets", "", "| object | target | measured | |", "|---|---|---|---|", *checks, ""]
+    lines += sections + twists_section(all_res)
+    lines += ["## Steps and their times", "", "| step | command | seconds |", "|---|---|---|"]
+    lines += [f"| {s.name} | `python {' '.join(s.argv)}` | {s.seconds:.0f} |" for s in steps]
+    lines += [f"| total | | {total:.0f} |", ""]
+    path.write_text("\n".join(lines))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m infer.paper_table", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--preset", default="fast")
+    ap.add_argument("--size", default="table", help="synth size: table (CPU, ~1 h) or full (the paper's sizes)")
+    ap.add_argument("--objects", nargs="+", default=list(OBJECTS), choices=OBJECTS)
+    ap.add_argument("--data", help="data root (default data-<size>)")
+    ap.add_argument("--runs", help="runs root (default runs-<size>)")
+    ap.add_argument("--results", default="results", help="folder of the per-object reports and images")
+    ap.add_argument("--out", default="RESULTS.md")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args(argv)
+    env = {**os.environ, "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "egl")}
+    started = time.strftime("%Y-%m-%d %H:%M %Z")
+    data, runs, results = Path(args.data or f"data-{args.size}"), Path(args.runs or f"runs-{args.size}"), Path(args.results)
+    steps: list[Step] = []
+    all_res: dict[str, dict[str, Any]] = {}
+    for obj in args.objects:
+        todo = plan(obj, args.preset, args.size, data, runs, results, args.workers)
+        for step in todo:
+            run_step(step, env)
+        steps += todo
+        all_res[obj] = json.loads((results / obj / "results.json").read_text())
+        write_results(Path(args.out), args, steps, all_res, runs, started)  # a partial table survives a later failure
+    print(Path(args.out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

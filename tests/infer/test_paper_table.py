@@ -1,0 +1,33 @@
+"""RESULTS.md's target check: ratios and verdicts against hand-computed figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from infer.paper_table import PAPER, object_section, twists_section
+
+
+def _method(mean: float, fps1: float = 100.0) -> dict:
+    return {"mean_mm": mean, "median_mm": mean * 0.8, "fps_batch1": fps1, "fps_batch64": 10 * fps1,
+            "nyu14_mean_mm": mean + 1.0, "full_frames": {"frames": 10, "missed": 1, "mean_mm": mean + 2}}
+
+
+def test_targets_are_checked_against_the_measured_figures() -> None:
+    res = {"test_frames": 1000, "methods": {"baseline": _method(6.0), "para": _method(5.0), "seq": _method(4.0, fps1=59.0),
+                                            "para-dof": _method(7.5)}}
+    lines, checks = object_section("mouse", res, None, Path("results"))
+    assert checks[0].startswith("| mouse | seq / para <= 0.85 | 0.800 (4.00 / 5.00 mm) | met")
+    assert "para <= baseline | 5.00 vs 6.00 mm | met" in checks[1]
+    assert "59 FPS | **missed**" in checks[2]
+    seq_row = next(row for row in lines if row.startswith("| deep-L2S-seq |"))
+    assert seq_row.endswith(f"| {PAPER['mouse']['deep-L2S-seq']:.2f} |")  # the paper's real-data figure beside ours
+    assert "8.00 (1/10 missed)" in next(row for row in lines if row.startswith("| CNN-baseline |"))
+    assert "| mouse | 5.00 | 7.50 | 1.50 |" in twists_section({"mouse": res})
+
+
+def test_hand_rows_use_nyu14_and_a_missed_gain_is_flagged() -> None:
+    res = {"test_frames": 10, "methods": {"baseline": _method(15.0), "para": _method(16.0), "seq": _method(15.5)}}
+    lines, checks = object_section("hand", res, None, Path("results"))
+    assert "0.969 (15.50 / 16.00 mm) | **missed**" in checks[0]
+    assert "16.00 vs 15.00 mm | **missed**" in checks[1]
+    assert next(row for row in lines if row.startswith("| deep-L2S-seq |")).startswith("| deep-L2S-seq | 16.50 |")
