@@ -157,25 +157,50 @@ def patch_grid(points: torch.Tensor, center: torch.Tensor, cube_mm: float, patch
     return torch.stack([xs[:, None, :].expand(-1, px, -1), ys[:, :, None].expand(-1, -1, px)], -1)
 
 
+def rigid_inverse(g: torch.Tensor) -> torch.Tensor:
+    """Inverse of rigid transforms (..., 4, 4): ``(R, p) -> (R^T, -R^T p)``."""
+    rt = g[..., :3, :3].transpose(-1, -2)
+    top = torch.cat([rt, -(rt @ g[..., :3, 3:])], -1)
+    return torch.cat([top, g[..., 3:, :]], -2)
+
+
+class Stage(nn.Module):
+    """One seq stage: its patch and the partial skeleton around it -> a twist (6,).
+
+    The state features are keypoint t's and its children's current estimates relative to the
+    patch's anchor (in patch units): the patch shows where the bone should be, the features where
+    it is now, so the stage can regress the move between them. A new stage outputs zero."""
+
+    def __init__(self, cfg: TrainConfig, num_points: int):
+        super().__init__()
+        self.trunk = ConvNet(cfg.seq.net, cfg.seq.input_px)
+        width = self.trunk.out_features
+        self.head = nn.Sequential(nn.Linear(width + 3 * num_points, width), nn.ReLU(inplace=True), nn.Linear(width, 6))
+        nn.init.zeros_(self.head[-1].weight)
+        nn.init.zeros_(self.head[-1].bias)  # an untrained stage leaves the state as it is
+
+    def forward(self, patch: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        return self.head(torch.cat([self.trunk(patch), state], -1))
+
+
 class Seq(nn.Module):
-    """deep-L2S-seq: T stage CNNs in kinematic order. Stage t sees a local patch around its
-    parent's current estimate (the root stage: the object centre) and regresses dxi_t, applied as
-    ``g_{1:t} <- g_{1:t} e^dxi_t`` (paper Eq. 7); the initial state is para's prediction."""
+    """deep-L2S-seq: T stage CNNs in kinematic order; the initial state is para's prediction.
+
+    Stage t sees a local patch around its parent's current estimate (the root stage: the object
+    centre) and the partial skeleton there, and regresses a motion of t's subtree about that
+    anchor in the crop frame, ``M = e^eta``. Written as paper Eq. 7 it is
+    ``g_{1:t} <- g_{1:t} e^dxi_t`` with ``e^dxi_t = g_{1:t}^-1 M g_{1:t}`` (the adjoint): the
+    same update on the manifold, in the coordinates the image shows."""
 
     def __init__(self, cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float, para: Para):
         super().__init__()
         self.para = para
         for p in self.para.parameters():
             p.requires_grad_(False)
-        self.stages = nn.ModuleList()
-        for _ in range(skel.num_keypoints):
-            trunk = ConvNet(cfg.seq.net, cfg.seq.input_px)
-            head = nn.Linear(trunk.out_features, 6)
-            nn.init.zeros_(head.weight)
-            nn.init.zeros_(head.bias)  # an untrained stage leaves the state as it is
-            self.stages.append(nn.Sequential(trunk, head))
         self.parents = list(skel.parents)
         self.tree = Tree.from_parents(skel.parents)
+        self.children_of = [[c for c, q in enumerate(self.parents) if q == t] for t in range(len(self.parents))]
+        self.stages = nn.ModuleList(Stage(cfg, 1 + len(ch)) for ch in self.children_of)
         self.cube_mm, self.patch, self.px, self.scale = cube_mm, cfg.seq.patch, cfg.seq.input_px, cfg.twist_scale
 
     def tree_transforms(self, local: torch.Tensor) -> torch.Tensor:
@@ -186,11 +211,6 @@ class Seq(nn.Module):
         """Local transforms (B, T, 4, 4) -> keypoints (B, T, 3)."""
         return transform_points(self.tree_transforms(local), self.para.home)
 
-    def local_patch(self, image: torch.Tensor, center: torch.Tensor, local: torch.Tensor, t: int) -> torch.Tensor:
-        """Stage t's input (B, 1, px, px) in state ``local``: around its parent's estimate."""
-        p = self.parents[t]
-        return self.patch_at(image, center, torch.zeros_like(center) if p < 0 else self.keypoints(local)[:, p])
-
     def patch_at(self, image: torch.Tensor, center: torch.Tensor, anchor: torch.Tensor) -> torch.Tensor:
         """The local patch around normalised points (B, 3), depth re-centred on them."""
         grid = patch_grid(anchor, center, self.cube_mm, self.patch, self.px)
@@ -198,13 +218,21 @@ class Seq(nn.Module):
         recentred = ((patch - anchor[:, 2, None, None, None]) / self.patch).clamp(-1, 1)
         return torch.where(patch < 1, recentred, patch)
 
-    def motion(self, t: int, patch: torch.Tensor) -> torch.Tensor:
-        """Stage t's action e^dxi_t (B, 4, 4) from its patch, dxi about t's parent (:func:`about`)."""
-        return exp(about(self.scale * self.stages[t](patch), self.para.pivot[t]))
+    def update(self, t: int, image: torch.Tensor, center: torch.Tensor, g_parent: torch.Tensor | None,
+               local: torch.Tensor) -> torch.Tensor:
+        """Stage t's new local transform l_t (B, 4, 4), given its parent's final g_{1:p} (None: root)."""
+        home, lt = self.para.home, local[:, t]
+        g_t = lt if g_parent is None else g_parent @ lt
+        anchor = torch.zeros_like(center) if g_parent is None else transform_points(g_parent, home[self.parents[t]])
+        points = [transform_points(g_t, home[t])] + [transform_points(g_t @ local[:, c], home[c]) for c in self.children_of[t]]
+        state = torch.cat([(x - anchor) / self.patch for x in points], -1)
+        eta = self.scale * self.stages[t](self.patch_at(image, center, anchor), state)
+        return lt @ (rigid_inverse(g_t) @ exp(about(eta, anchor)) @ g_t)
 
     def step(self, image: torch.Tensor, center: torch.Tensor, local: torch.Tensor, t: int) -> torch.Tensor:
         """Apply stage t: new local transforms (B, T, 4, 4)."""
-        upd = local[:, t] @ self.motion(t, self.local_patch(image, center, local, t))
+        p = self.parents[t]
+        upd = self.update(t, image, center, None if p < 0 else self.tree_transforms(local)[:, p], local)
         return torch.cat([local[:, :t], upd[:, None], local[:, t + 1:]], 1)
 
     def initial(self, image: torch.Tensor) -> torch.Tensor:
@@ -215,19 +243,17 @@ class Seq(nn.Module):
         """Para's state refined by stages 0..upto-1 (all by default) -> keypoints (B, T, 3).
 
         Same result as applying :meth:`step` in order, in O(T): in kinematic order, g_{1:p} of
-        stage t's parent is final once stage p has run, so it is accumulated as the stages go."""
+        stage t's parent is final once stage p has run, and stage t changes only l_t."""
         if center is None:
             raise ValueError("Seq needs the crop centre (B, 3) in mm")
         local = self.initial(image)
-        home, n = self.para.home, len(self.stages) if upto is None else upto
+        n = len(self.stages) if upto is None else upto
         g: list[torch.Tensor] = []
         for t, p in enumerate(self.parents):
-            lt = local[:, t]
-            if t < n:
-                anchor = torch.zeros_like(center) if p < 0 else transform_points(g[p], home[p])
-                lt = lt @ self.motion(t, self.patch_at(image, center, anchor))
-            g.append(lt if p < 0 else g[p] @ lt)
-        return transform_points(torch.stack(g, 1), home)
+            g_parent = None if p < 0 else g[p]
+            lt = self.update(t, image, center, g_parent, local) if t < n else local[:, t]
+            g.append(lt if g_parent is None else g_parent @ lt)
+        return transform_points(torch.stack(g, 1), self.para.home)
 
 
 def build(cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float, para: Para | None = None) -> nn.Module:
