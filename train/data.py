@@ -18,7 +18,7 @@ import skeletons
 from synth.camera import Intrinsics
 from synth.shards import Split
 from train.config import Augment, TrainConfig
-from train.preprocess import crop_normalized, normalize_joints, refine_center
+from train.preprocess import normalize_joints, object_crop, refine_center
 
 
 def floor_of(cfg: TrainConfig) -> tuple[float, float] | None:
@@ -41,7 +41,7 @@ class Prepared:
         return Prepared(self.images[idx], self.joints[idx], self.centers[idx], self.cube_mm)
 
 
-PREPARE_VERSION = 1  # bump when the crop path changes: cached tensors of older versions are ignored
+PREPARE_VERSION = 2  # bump when the crop path changes: cached tensors of older versions are ignored
 CACHE = "cache"
 
 
@@ -91,7 +91,7 @@ def _prepare(split: Split, cfg: TrainConfig, n: int) -> Prepared:
         k = Intrinsics.from_array(data["intrinsics"][i])
         c = refine_center(data["depth"][i], k, data["center"][i].astype(np.float64), cube, cfg.gate_mm, floor_of(cfg))
         centers[i] = data["center"][i] if c is None else c
-        images[i, 0], _ = crop_normalized(data["depth"][i], k, centers[i], cube, cfg.input_px)
+        images[i, 0] = object_crop(data["depth"][i], k, centers[i], cube, cfg.input_px, floor_of(cfg))
     joints = normalize_joints(data["keypoints"].astype(np.float64), centers, cube)
     return Prepared(torch.from_numpy(images), torch.from_numpy(joints).float(), torch.from_numpy(centers).float(), cube)
 

@@ -47,6 +47,24 @@ def fit_plane(points: np.ndarray, rng: np.random.Generator, iters: int = 64, tol
     return best_n, best_d
 
 
+def _ball_points(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float) -> np.ndarray:
+    """Camera-frame points (N, 3) mm of the cube's pixels within cube/3 of its centre (less forearm, fewer walls)."""
+    win, u0, v0 = _window(depth_mm, k, center_mm, cube_mm)
+    inside = (win > 0) & (np.abs(win - center_mm[2]) < cube_mm / 2)
+    if inside.sum() < 10:
+        return np.zeros((0, 3))
+    pts = _points(win, inside, k, u0, v0)
+    return pts[np.linalg.norm(pts - center_mm, axis=1) < cube_mm / 3]
+
+
+def floor_plane(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float) -> tuple[np.ndarray, float] | None:
+    """The dominant plane (cage floor, tank bottom) around ``center_mm``: (normal, offset), or None."""
+    pts = _ball_points(depth_mm, k, center_mm, cube_mm)
+    if len(pts) < 10:
+        return None
+    return fit_plane(pts[:: max(1, len(pts) // 800)], np.random.default_rng(0), iters=32)
+
+
 def gated_points(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float,
                  gate_mm: float, floor: tuple[float, float] | None = None) -> np.ndarray:
     """Camera-frame points (N, 3) mm of the object in the cube around ``center_mm``.
@@ -55,12 +73,7 @@ def gated_points(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cub
     percentile; the hand is the nearest thing). ``floor`` (lo, hi): the dominant plane (cage floor,
     tank bottom) is fitted and the points between lo and hi mm above it are kept.
     """
-    win, u0, v0 = _window(depth_mm, k, center_mm, cube_mm)
-    inside = (win > 0) & (np.abs(win - center_mm[2]) < cube_mm / 2)
-    if inside.sum() < 10:
-        return np.zeros((0, 3))
-    pts = _points(win, inside, k, u0, v0)
-    pts = pts[np.linalg.norm(pts - center_mm, axis=1) < cube_mm / 3]  # a ball in the cube: less forearm, fewer walls
+    pts = _ball_points(depth_mm, k, center_mm, cube_mm)
     if len(pts) < 10:
         return pts
     if floor is None:
@@ -84,13 +97,31 @@ def refine_center(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cu
 
 
 def crop_normalized(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float,
-                    out_px: int) -> tuple[np.ndarray, Intrinsics]:
-    """The cube around ``center_mm`` as an ``out_px`` square image in [-1, 1], with its intrinsics."""
+                    out_px: int, plane: tuple[np.ndarray, float] | None = None,
+                    max_height: float | None = None) -> tuple[np.ndarray, Intrinsics]:
+    """The cube around ``center_mm`` as an ``out_px`` square image in [-1, 1], with its intrinsics.
+
+    With a floor ``plane`` and ``max_height`` (mm), pixels higher above the floor than the object
+    can be (cage walls, tank sides) become background: the network never sees a wall as a body."""
     box = cube_box(k, center_mm, cube_mm)
     crop = crop_from_frame(depth_mm.astype(np.float32), k, box, out_px)
+    kc = crop_intrinsics(k, box, out_px)
+    if plane is not None and max_height is not None:
+        n, d = plane
+        v, u = np.mgrid[0:out_px, 0:out_px]
+        z = crop.astype(np.float64)
+        height = (n[0] * (u - kc.cx) / kc.fx + n[1] * (v - kc.cy) / kc.fy + n[2]) * z - d
+        crop = np.where(height > max_height, 0, crop)
     half = cube_mm / 2
     img = np.where(crop > 0, np.clip((crop - center_mm[2]) / half, -1, 1), 1).astype(np.float32)
-    return img, crop_intrinsics(k, box, out_px)
+    return img, kc
+
+
+def object_crop(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float, out_px: int,
+                floor: tuple[float, float] | None) -> np.ndarray:
+    """The network input at a refined centre: with a floor band, walls above it are removed."""
+    plane = floor_plane(depth_mm, k, center_mm, cube_mm) if floor is not None else None
+    return crop_normalized(depth_mm, k, center_mm, cube_mm, out_px, plane, None if floor is None else floor[1])[0]
 
 
 def normalize_joints(joints_mm: np.ndarray, center_mm: np.ndarray, cube_mm: float) -> np.ndarray:
