@@ -89,9 +89,11 @@ def object_section(obj: str, res: dict[str, Any], seq_metrics: dict[str, Any] | 
     hand = obj == "hand"
     metric = "nyu14_mean_mm" if hand else "mean_mm"
     lines = [f"## {obj}", "",
-             f"Synthetic test split, {res['test_frames']} frames" + (" (the hand's figure is NYU's 14 joints, as the paper's Table 7)" if hand else "")
-             + ". Right-hand column: **the paper's figures on its real data set, another data set**: they show the trend, not a target.", "",
-             "| method | ours: mean (mm) | median (mm) | full frames (mm) | FPS b=1 (torch) | FPS b=64 | paper, real data (mm) |",
+             f"Synthetic test split, {res['test_frames']} frames"
+             + (" (the hand's figure is NYU's 14 joints, as the paper's Table 7)" if hand else "")
+             + ". Right-hand column: **the paper's figures on its real data set, another data set**: they show the trend, not a target.",
+             "",
+             "| method | ours: mean (mm) | median (mm) | full frames (mm) | FPS b=1 | FPS b=64 | paper, real data (mm) |",
              "|---|---|---|---|---|---|---|"]
     for meth in METHODS:
         if meth not in m:

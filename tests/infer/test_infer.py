@@ -115,3 +115,21 @@ def test_predict_cli_reads_16bit_png(runs: Path, tiny_data: Path, tmp_path: Path
     cv2.imwrite(str(tmp_path / "rgb.png"), np.zeros((8, 8, 3), np.uint8))
     assert main(["predict", str(tmp_path / "rgb.png"), "--run", str(runs / "mouse" / "para-tiny")]) == 1
     assert "expected a 16-bit depth PNG" in capsys.readouterr().err
+
+
+def test_traced_graphs_give_the_eager_models_keypoints(runs: Path) -> None:
+    import torch
+
+    est = PoseEstimator.load(runs / "mouse" / "seq-tiny")
+    torch.manual_seed(3)
+    for p in est.model.stages.parameters():  # trained stages may be near zero: make every stage act
+        p.data.add_(0.05 * torch.randn_like(p))
+    px = est.cfg.input_px
+    for b in (1, 5):
+        images, centers = torch.rand(b, 1, px, px) * 2 - 1, torch.tensor([[5.0, -3.0, 650.0]]).repeat(b, 1)
+        est.predict_crops(images, centers)  # traces on this input...
+        other = torch.rand(b, 1, px, px) * 2 - 1  # ...and is checked on another
+        with torch.no_grad():
+            eager = est.model(other, centers).double() * est.cube_mm / 2 + centers.double()[:, None]
+        assert np.abs(est.predict_crops(other, centers) - eager.numpy()).max() < 1e-3  # mm
+    assert len(est.graphs) == 2
