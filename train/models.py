@@ -164,6 +164,10 @@ def rigid_inverse(g: torch.Tensor) -> torch.Tensor:
     return torch.cat([top, g[..., 3:, :]], -2)
 
 
+STATE_BOUND = 4.0  # state features (patch units): a keypoint further than this from its anchor is far anyway
+MOTION_BOUND = 1.0  # a stage's motion per component (rad, cube units); linear below it, so a stage cannot explode
+
+
 class Stage(nn.Module):
     """One seq stage: its patch and the partial skeleton around it -> a twist (6,).
 
@@ -176,11 +180,15 @@ class Stage(nn.Module):
         self.trunk = ConvNet(cfg.seq.net, cfg.seq.input_px)
         width = self.trunk.out_features
         self.head = nn.Sequential(nn.Linear(width + 3 * num_points, width), nn.ReLU(inplace=True), nn.Linear(width, 6))
-        nn.init.zeros_(self.head[-1].weight)
-        nn.init.zeros_(self.head[-1].bias)  # an untrained stage leaves the state as it is
+        self.reset()  # an untrained stage leaves the state as it is
 
     def forward(self, patch: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         return self.head(torch.cat([self.trunk(patch), state], -1))
+
+    def reset(self) -> None:
+        """Back to the identity motion (what an untrained stage does)."""
+        nn.init.zeros_(self.head[-1].weight)
+        nn.init.zeros_(self.head[-1].bias)
 
 
 class Seq(nn.Module):
@@ -225,8 +233,8 @@ class Seq(nn.Module):
         g_t = lt if g_parent is None else g_parent @ lt
         anchor = torch.zeros_like(center) if g_parent is None else transform_points(g_parent, home[self.parents[t]])
         points = [transform_points(g_t, home[t])] + [transform_points(g_t @ local[:, c], home[c]) for c in self.children_of[t]]
-        state = torch.cat([(x - anchor) / self.patch for x in points], -1)
-        eta = self.scale * self.stages[t](self.patch_at(image, center, anchor), state)
+        state = torch.cat([(x - anchor) / self.patch for x in points], -1).clamp(-STATE_BOUND, STATE_BOUND)
+        eta = MOTION_BOUND * torch.tanh(self.scale * self.stages[t](self.patch_at(image, center, anchor), state) / MOTION_BOUND)
         return lt @ (rigid_inverse(g_t) @ exp(about(eta, anchor)) @ g_t)
 
     def step(self, image: torch.Tensor, center: torch.Tensor, local: torch.Tensor, t: int) -> torch.Tensor:

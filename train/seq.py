@@ -94,11 +94,16 @@ def train_stage(model: Seq, cfg: TrainConfig, data: Prepared, states: torch.Tens
 
 def fit(model: Seq, cfg: TrainConfig, train_set: Prepared, val_set: Prepared, rollin: str, steps: int,
         init_train: torch.Tensor, progress: bool) -> list[float]:
-    """Train every stage in order with the given roll-in; returns the val error after each stage."""
+    """Train every stage in order with the given roll-in; returns the val error after each stage.
+
+    A stage that leaves the validation error higher than before it is reset to the identity:
+    a bad stage would otherwise hand its outliers to every stage after it (the fish's stage 14
+    took the validation error from 1.4 mm to NaN through stages 15-21)."""
     tree = model.tree
     learned, reference = init_train.clone(), init_train.clone()
     rng = np.random.default_rng(cfg.seed)
     curve = []
+    before = float(evaluate_upto(model, val_set, 0).mean())
     for t in tqdm(range(len(model.stages)), disable=not progress, desc=f"seq stages ({rollin})", unit="stage"):
         if rollin == "learned":
             states = learned
@@ -108,10 +113,15 @@ def fit(model: Seq, cfg: TrainConfig, train_set: Prepared, val_set: Prepared, ro
             pick = torch.from_numpy(rng.random(len(train_set)) < cfg.seq.beta)
             states = torch.where(pick[:, None, None, None], learned, reference)
         train_stage(model, cfg, train_set, states, t, steps, tree.subtree(t))
+        after = float(evaluate_upto(model, val_set, t + 1).mean())
+        if not after <= before:  # worse on validation (or not finite): keep the state as it was
+            model.stages[t].reset()
+            after = before
         learned = run_stages(model, train_set, learned, t)
         with torch.no_grad():
             reference = reference_action(model, reference, train_set.joints, t)
-        curve.append(float(evaluate_upto(model, val_set, t + 1).mean()))
+        curve.append(after)
+        before = after
     return curve
 
 

@@ -209,3 +209,13 @@ def test_seq_forward_equals_its_steps_in_order() -> None:
             local = model.step(image, center, local, t)
         assert torch.allclose(model(image, center), model.keypoints(local), atol=1e-5)
         assert torch.allclose(model(image, center, upto=0), model.para(image), atol=1e-6)
+
+
+def test_seq_never_leaves_validation_worse_than_para(prepared, tmp_path: Path) -> None:
+    from train.seq import train_seq
+
+    cfg = _cfg(Path("d"), tmp_path, "seq", "steps=200", "eval_every=200", "seq.steps=60", "lr=0.01")  # a high lr: stages that overshoot
+    m = train_seq(cfg, progress=False, data=prepared)
+    curve = [m["para_val_mean_mm"], *m["val_mean_mm_after_stage"]]
+    assert all(b <= a for a, b in zip(curve, curve[1:], strict=False)), curve
+    assert m["val_mean_mm"] <= m["para_val_mean_mm"] + 1e-6
