@@ -51,8 +51,9 @@ demo: $(STAMP)
 # The paper's protocol on the synthetic benchmark: data, five methods per object, eval, RESULTS.md.
 # CPU default: fast preset and the "table" sizes (about an hour on 2 cores); PRESET=paper uses the paper's sizes.
 TABLE_SIZE ?= $(if $(filter paper,$(PRESET)),full,table)
+TABLE_ARGS ?=  # e.g. --resume --redo seq eval: reuse finished steps, run those again
 paper-table: $(STAMP)
-	$(PY) -m infer.paper_table --preset $(PRESET) --size $(TABLE_SIZE) --workers $(WORKERS)
+	$(PY) -m infer.paper_table --preset $(PRESET) --size $(TABLE_SIZE) --workers $(WORKERS) $(TABLE_ARGS)
 
 bench-train: $(STAMP)
 	$(PY) -m bench.train

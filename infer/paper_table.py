@@ -10,6 +10,7 @@ Every step is the command a user would type, run as a subprocess and timed.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -44,6 +45,23 @@ class Step:
     argv: list[str]
     seconds: float = 0.0
     log: list[str] = field(default_factory=list)
+    commit: str = ""  # of the invocation that ran it
+    started: str = ""
+
+
+STEPS = "steps.json"  # in the results folder: every finished step, so --resume can reuse it
+
+
+def load_done(results: Path) -> dict[str, Step]:
+    path = results / STEPS
+    if not path.is_file():
+        return {}
+    return {d["name"]: Step(**d) for d in json.loads(path.read_text())}
+
+
+def save_done(results: Path, done: dict[str, Step]) -> None:
+    results.mkdir(parents=True, exist_ok=True)
+    (results / STEPS).write_text(json.dumps([dataclasses.asdict(s) for s in done.values()], indent=1))
 
 
 def run_step(step: Step, env: dict[str, str]) -> None:
@@ -146,13 +164,14 @@ def twists_section(all_res: dict[str, dict[str, Any]]) -> list[str]:
 
 
 def write_results(path: Path, args: argparse.Namespace, steps: list[Step], all_res: dict[str, dict[str, Any]],
-                  runs: Path, started: str) -> None:
+                  runs: Path, started: str, sha: str) -> None:
     total = sum(s.seconds for s in steps)
     lines = ["# Results: the paper's tables on the synthetic benchmark", "",
              f"Made by `make paper-table PRESET={args.preset}` (`python -m infer.paper_table --preset {args.preset} --size {args.size}`), "
-             f"started {started}, at commit `{commit()}`, on {platform.node() or 'this machine'} "
+             f"last invoked {started} at commit `{sha}`, on {platform.node() or 'this machine'} "
              f"({os.cpu_count()} cores, {platform.processor() or platform.machine()}, no GPU unless stated). "
              f"Whole run: **{total / 60:.1f} minutes**.", "",
+             "Each step below says which invocation ran it (`--resume` reuses finished steps of an earlier one).", "",
              "All figures of ours are on synthetic data from `synth/` (the paper's real data sets are not "
              "redistributable); the paper's figures are quoted beside them for the trend only.", ""]
     sections, checks = [], []
@@ -163,9 +182,9 @@ def write_results(path: Path, args: argparse.Namespace, steps: list[Step], all_r
         checks += c
     lines += ["## Targets", "", "| object | target | measured | |", "|---|---|---|---|", *checks, ""]
     lines += sections + twists_section(all_res)
-    lines += ["## Steps and their times", "", "| step | command | seconds |", "|---|---|---|"]
-    lines += [f"| {s.name} | `python {' '.join(s.argv)}` | {s.seconds:.0f} |" for s in steps]
-    lines += [f"| total | | {total:.0f} |", ""]
+    lines += ["## Steps and their times", "", "| step | command | seconds | run by |", "|---|---|---|---|"]
+    lines += [f"| {s.name} | `python {' '.join(s.argv)}` | {s.seconds:.0f} | {s.started}, `{s.commit[:10]}` |" for s in steps]
+    lines += [f"| total | | {total:.0f} | |", ""]
     path.write_text("\n".join(lines))
 
 
@@ -180,19 +199,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--results", default="results", help="folder of the per-object reports and images")
     ap.add_argument("--out", default="RESULTS.md")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--resume", action="store_true", help="reuse the steps an earlier invocation finished (results/steps.json)")
+    ap.add_argument("--redo", nargs="*", default=[], help="with --resume, run again the steps whose name contains any of these words")
     args = ap.parse_args(argv)
     env = {**os.environ, "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "egl")}
-    started = time.strftime("%Y-%m-%d %H:%M %Z")
+    started, sha = time.strftime("%Y-%m-%d %H:%M %Z"), commit()  # the code that runs, before anyone edits it
     data, runs, results = Path(args.data or f"data-{args.size}"), Path(args.runs or f"runs-{args.size}"), Path(args.results)
     steps: list[Step] = []
     all_res: dict[str, dict[str, Any]] = {}
+    done = load_done(results) if args.resume else {}
     for obj in args.objects:
         todo = plan(obj, args.preset, args.size, data, runs, results, args.workers)
-        for step in todo:
+        for i, step in enumerate(todo):
+            old = done.get(step.name)
+            if old is not None and old.argv == step.argv and not any(w in step.name for w in args.redo):
+                todo[i] = old
+                print(f"== {step.name}: done by the invocation of {old.started} ({old.seconds:.0f} s)", flush=True)
+                continue
+            step.commit, step.started = sha, started
             run_step(step, env)
+            done[step.name] = step
+            save_done(results, done)
         steps += todo
         all_res[obj] = json.loads((results / obj / "results.json").read_text())
-        write_results(Path(args.out), args, steps, all_res, runs, started)  # a partial table survives a later failure
+        write_results(Path(args.out), args, steps, all_res, runs, started, sha)  # a partial table survives a later failure
     print(Path(args.out))
     return 0
 
