@@ -180,15 +180,23 @@ class Stage(nn.Module):
         self.trunk = ConvNet(cfg.seq.net, cfg.seq.input_px)
         width = self.trunk.out_features
         self.head = nn.Sequential(nn.Linear(width + 3 * num_points, width), nn.ReLU(inplace=True), nn.Linear(width, 6))
-        self.reset()  # an untrained stage leaves the state as it is
+        self.identity()
 
     def forward(self, patch: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         return self.head(torch.cat([self.trunk(patch), state], -1))
 
-    def reset(self) -> None:
-        """Back to the identity motion (what an untrained stage does)."""
+    def identity(self) -> None:
+        """Output zero (no motion): an untrained stage leaves the state as it is."""
         nn.init.zeros_(self.head[-1].weight)
         nn.init.zeros_(self.head[-1].bias)
+
+    def reset(self) -> None:
+        """Re-initialise every layer, then :meth:`identity`: zeroing the head alone would keep
+        non-finite features of a diverged trunk (0 x NaN is NaN)."""
+        for layer in self.modules():
+            if isinstance(layer, (nn.Conv2d, nn.Linear)):
+                layer.reset_parameters()
+        self.identity()
 
 
 class Seq(nn.Module):
