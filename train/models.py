@@ -157,11 +157,14 @@ def patch_grid(points: torch.Tensor, center: torch.Tensor, cube_mm: float, patch
     return torch.stack([xs[:, None, :].expand(-1, px, -1), ys[:, :, None].expand(-1, -1, px)], -1)
 
 
-def rigid_inverse(g: torch.Tensor) -> torch.Tensor:
-    """Inverse of rigid transforms (..., 4, 4): ``(R, p) -> (R^T, -R^T p)``."""
+def adjoint_inverse(g: torch.Tensor, xi: torch.Tensor) -> torch.Tensor:
+    """``Ad_{g^-1} xi``: a twist (..., 6) of the outer frame as a twist of g's (..., 4, 4) local frame,
+    so that ``g e^{Ad_{g^-1} xi} = e^xi g``. Through exp the local transform stays rigid; the
+    product ``g^-1 e^xi g`` in float32 is not, and its error compounds down a 21-keypoint chain."""
     rt = g[..., :3, :3].transpose(-1, -2)
-    top = torch.cat([rt, -(rt @ g[..., :3, 3:])], -1)
-    return torch.cat([top, g[..., 3:, :]], -2)
+    w = (rt @ xi[..., :3, None])[..., 0]
+    nu = (rt @ xi[..., 3:, None])[..., 0] - torch.cross((rt @ g[..., :3, 3:])[..., 0], w, dim=-1)
+    return torch.cat([w, nu], -1)
 
 
 STATE_BOUND = 4.0  # state features (patch units): a keypoint further than this from its anchor is far anyway
@@ -205,7 +208,7 @@ class Seq(nn.Module):
     Stage t sees a local patch around its parent's current estimate (the root stage: the object
     centre) and the partial skeleton there, and regresses a motion of t's subtree about that
     anchor in the crop frame, ``M = e^eta``. Written as paper Eq. 7 it is
-    ``g_{1:t} <- g_{1:t} e^dxi_t`` with ``e^dxi_t = g_{1:t}^-1 M g_{1:t}`` (the adjoint): the
+    ``g_{1:t} <- g_{1:t} e^dxi_t`` with ``dxi_t = Ad_{g_{1:t}^-1} eta`` (:func:`adjoint_inverse`): the
     same update on the manifold, in the coordinates the image shows."""
 
     def __init__(self, cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float, para: Para):
@@ -243,7 +246,7 @@ class Seq(nn.Module):
         points = [transform_points(g_t, home[t])] + [transform_points(g_t @ local[:, c], home[c]) for c in self.children_of[t]]
         state = torch.cat([(x - anchor) / self.patch for x in points], -1).clamp(-STATE_BOUND, STATE_BOUND)
         eta = MOTION_BOUND * torch.tanh(self.scale * self.stages[t](self.patch_at(image, center, anchor), state) / MOTION_BOUND)
-        return lt @ (rigid_inverse(g_t) @ exp(about(eta, anchor)) @ g_t)
+        return lt @ exp(adjoint_inverse(g_t, about(eta, anchor)))
 
     def step(self, image: torch.Tensor, center: torch.Tensor, local: torch.Tensor, t: int) -> torch.Tensor:
         """Apply stage t: new local transforms (B, T, 4, 4)."""

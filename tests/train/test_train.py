@@ -15,10 +15,11 @@ import torch
 from safetensors.torch import load_file
 
 import skeletons
+from skeletons.lie import exp
 from train.config import resolve
 from train.data import augment, prepare
 from train.loop import train
-from train.models import Para, Seq, build, canonical_home, patch_grid
+from train.models import Para, Seq, adjoint_inverse, build, canonical_home, patch_grid
 from train.run import load_model, run_dir
 
 
@@ -219,3 +220,16 @@ def test_seq_never_leaves_validation_worse_than_para(prepared, tmp_path: Path) -
     curve = [m["para_val_mean_mm"], *m["val_mean_mm_after_stage"]]
     assert all(b <= a for a, b in zip(curve, curve[1:], strict=False)), curve
     assert m["val_mean_mm"] <= m["para_val_mean_mm"] + 1e-6
+
+
+def test_adjoint_inverse_moves_the_frame_by_the_outer_motion() -> None:
+    from scipy.linalg import expm
+
+    from skeletons.lie import hat
+
+    torch.manual_seed(5)
+    g = exp(torch.randn(8, 6, dtype=torch.float64))
+    xi = 0.7 * torch.randn(8, 6, dtype=torch.float64)
+    lhs = g @ exp(adjoint_inverse(g, xi))
+    rhs = torch.stack([torch.from_numpy(expm(hat(x).numpy())) for x in xi]) @ g  # e^xi g, by scipy
+    assert torch.allclose(lhs, rhs, atol=1e-10)
