@@ -57,12 +57,14 @@ def _ball_points(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cub
     return pts[np.linalg.norm(pts - center_mm, axis=1) < cube_mm / 3]
 
 
+def _dominant_plane(pts: np.ndarray) -> tuple[np.ndarray, float]:
+    return fit_plane(pts[:: max(1, len(pts) // 800)], np.random.default_rng(0), iters=32)
+
+
 def floor_plane(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float) -> tuple[np.ndarray, float] | None:
     """The dominant plane (cage floor, tank bottom) around ``center_mm``: (normal, offset), or None."""
     pts = _ball_points(depth_mm, k, center_mm, cube_mm)
-    if len(pts) < 10:
-        return None
-    return fit_plane(pts[:: max(1, len(pts) // 800)], np.random.default_rng(0), iters=32)
+    return _dominant_plane(pts) if len(pts) >= 10 else None
 
 
 def gated_points(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float,
@@ -79,7 +81,7 @@ def gated_points(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cub
     if floor is None:
         near = np.percentile(pts[:, 2], 2)
         return pts[pts[:, 2] <= near + (gate_mm if gate_mm > 0 else cube_mm / 2)]
-    n, d = fit_plane(pts[:: max(1, len(pts) // 800)], np.random.default_rng(0), iters=32)
+    n, d = _dominant_plane(pts)
     height = pts @ n - d
     return pts[(height > floor[0]) & (height < floor[1])]
 
