@@ -53,7 +53,8 @@ class SeqConfig:
     """deep-L2S-seq: local patch of ``patch`` x cube around the parent's estimate, resized to
     ``input_px``; roll-in ``learned`` (stages < t as trained), ``reference`` (ground truth) or
     ``dagger`` (learned with probability ``beta`` per sample); ``noise`` (cube fraction) perturbs
-    the initial state while training; ``ablation`` also trains the other roll-ins briefly."""
+    the initial state while training; ``ablation`` also trains the other roll-ins briefly;
+    ``motion_scale`` scales a stage's raw output into its motion."""
 
     net: NetSpec = field(default_factory=lambda: NetSpec((Layer(16, 3, 2), Layer(32, 3, 2)), (128,)))
     input_px: int = 32
@@ -64,6 +65,7 @@ class SeqConfig:
     noise: float = 0.0
     ablation: bool = True
     ablation_steps: int = 100
+    motion_scale: float = 0.1  # a stage's raw output x this is its motion (then tanh-bounded)
 
 
 @dataclass(frozen=True)
@@ -81,7 +83,9 @@ class TrainConfig:
     gate_mm: float = 0.0  # object points: depth within nearest + gate (0: half the cube) ...
     floor_band: tuple[float, ...] = ()  # ... or, when set, (lo, hi) mm above the fitted floor plane
     pca_k: int = 30
-    twist_scale: float = 0.1  # network outputs x this are twists: the home pose at initialisation
+    # para's raw outputs x this are its twists (zero: the home pose at initialisation). Under Adam it sets how
+    # fast the head moves joints: mouse val 6.29 mm at 0.1, 5.74 at 1.0, 5.80 at 3.0 (6k steps; baseline 5.66).
+    twist_scale: float = 1.0
     root_rotation_scale: float = 1.0  # the root's rotation may be a half turn
     batch: int = 64
     lr: float = 1e-3

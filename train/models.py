@@ -220,7 +220,7 @@ class Seq(nn.Module):
         self.tree = Tree.from_parents(skel.parents)
         self.children_of = [[c for c, q in enumerate(self.parents) if q == t] for t in range(len(self.parents))]
         self.stages = nn.ModuleList(Stage(cfg, 1 + len(ch)) for ch in self.children_of)
-        self.cube_mm, self.patch, self.px, self.scale = cube_mm, cfg.seq.patch, cfg.seq.input_px, cfg.twist_scale
+        self.cube_mm, self.patch, self.px, self.scale = cube_mm, cfg.seq.patch, cfg.seq.input_px, cfg.seq.motion_scale
 
     def tree_transforms(self, local: torch.Tensor) -> torch.Tensor:
         """Local transforms (B, T, 4, 4) -> accumulated g_{1:t} (B, T, 4, 4)."""

@@ -26,7 +26,9 @@ from train.config import TrainConfig
 from train.data import Prepared
 from train.loop import batch_indices, evaluate, load_data, per_keypoint_mm, step_generator, train, write_meta
 from train.models import Para, Seq, keypoint_loss, mean_error_mm
-from train.run import METRICS, load_config, load_weights, run_dir, save_json, save_weights
+from train.run import METRICS, RunError, load_config, load_weights, run_dir, save_json, save_weights
+
+PARA_NETWORK = ("input_px", "net", "twist_scale", "root_rotation_scale")  # what seq rebuilds para from
 
 
 def para_config(cfg: TrainConfig) -> TrainConfig:
@@ -40,8 +42,11 @@ def find_or_train_para(cfg: TrainConfig, data: tuple[Prepared, Prepared], progre
     folder = run_dir(pcfg)
     if not (folder / METRICS).is_file():
         train(pcfg, progress=progress, data=data)
-    if load_config(folder).input_px != cfg.input_px:
-        raise RuntimeError(f"{folder}: para was trained at another input size than seq's config")
+    saved = load_config(folder)
+    for key in PARA_NETWORK:
+        if getattr(saved, key) != getattr(pcfg, key):
+            raise RunError(f"{folder}/config.json: {key} is {getattr(saved, key)!r}, seq's config has "
+                           f"{getattr(pcfg, key)!r}; train para again (python -m train --method para ...)")
     return folder
 
 

@@ -222,6 +222,17 @@ def test_seq_never_leaves_validation_worse_than_para(prepared, tmp_path: Path) -
     assert m["val_mean_mm"] <= m["para_val_mean_mm"] + 1e-6
 
 
+def test_seq_refuses_a_para_run_of_another_network(prepared, tmp_path: Path) -> None:
+    """seq rebuilds para from its own config: a para run trained with other twist scales would be
+    misread silently, so it is an error naming the run's config.json and the field."""
+    from train.run import RunError
+    from train.seq import train_seq
+
+    train(_cfg(Path("d"), tmp_path, "para", "steps=2", "twist_scale=0.1"), progress=False, data=prepared)
+    with pytest.raises(RunError, match=r"para-tiny/config.json: twist_scale is 0.1, seq's config has 1.0"):
+        train_seq(_cfg(Path("d"), tmp_path, "seq", "twist_scale=1.0"), progress=False, data=prepared)
+
+
 def test_adjoint_inverse_moves_the_frame_by_the_outer_motion() -> None:
     from scipy.linalg import expm
 
