@@ -22,8 +22,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from infer.evaluate import PAPER_LABEL
+from train.config import METHODS
+
 OBJECTS = ("mouse", "fish", "hand")
-METHODS = ("baseline", "deepprior", "para", "para-dof", "seq")
 
 # The paper's Tables 5-7: mean keypoint error (mm) on its *real* data sets (mouse and fish of
 # Xu et al. 2016, NYU hand on 14 joints), not on this synthetic benchmark.
@@ -34,8 +36,7 @@ PAPER = {
              "Feedback loop": 16.50, "Lie-X": 14.59, "CNN-baseline": 16.13, "deep-L2S-para": 15.84, "deep-L2S-seq": 14.15},
 }
 PAPER_NAME = {"baseline": "CNN-baseline", "deepprior": "Deep prior", "para": "deep-L2S-para", "seq": "deep-L2S-seq"}
-OUR_NAME = {"baseline": "CNN-baseline", "deepprior": "Deep Prior", "para": "deep-L2S-para (free twists)",
-            "para-dof": "deep-L2S-para (URDF joints)", "seq": "deep-L2S-seq"}
+OUR_NAME = {**PAPER_LABEL, "para": "deep-L2S-para (free twists)"}  # beside para-dof's "(URDF joints)"
 SEQ_GAIN, SEQ_FPS = 0.85, 60.0  # the issue's targets: seq <= 0.85 x para, >= 60 FPS at batch 1
 
 
@@ -65,7 +66,7 @@ def save_done(results: Path, done: dict[str, Step]) -> None:
 
 
 def run_step(step: Step, env: dict[str, str]) -> None:
-    """Run one command; its last output lines are kept for RESULTS.md; a failure stops the table."""
+    """Run one command; its last output lines (a run's summary) stay in steps.json; a failure stops the table."""
     print(f"\n== {step.name}: {' '.join(step.argv)}", flush=True)
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, *step.argv], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
