@@ -56,7 +56,7 @@ def find_runs(runs: Path, obj: str, preset: str) -> dict[str, Path]:
     return out
 
 
-def fps(est: PoseEstimator, data: Prepared, batch: int, repeats: int = 7) -> float:
+def fps(est: PoseEstimator, data: Prepared, batch: int, repeats: int = 20) -> float:
     """Network frames/s at a batch size (median of timed repeats), 2 threads as configured."""
     images = data.images[:batch].repeat(max(1, batch // max(len(data), 1) + 1), 1, 1, 1)[:batch]
     centers = data.centers[:batch].repeat(max(1, batch // max(len(data), 1) + 1), 1)[:batch]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -133,3 +134,17 @@ def test_traced_graphs_give_the_eager_models_keypoints(runs: Path) -> None:
             eager = est.model(other, centers).double() * est.cube_mm / 2 + centers.double()[:, None]
         assert np.abs(est.predict_crops(other, centers) - eager.numpy()).max() < 1e-3  # mm
     assert len(est.graphs) == 2
+
+
+def test_calls_per_second_leaves_out_a_graph_s_slow_first_calls():
+    """A callable whose first two calls are slow (as a traced graph's) times at its steady rate."""
+    from infer.timing import calls_per_second
+
+    calls = []
+
+    def fn():
+        calls.append(1)
+        time.sleep(0.1 if len(calls) <= 2 else 0.005)
+
+    rate = calls_per_second(fn, repeats=1)
+    assert 100 < rate < 205, rate  # steady: 1 / 5 ms = 200; timing the second call would give 10
