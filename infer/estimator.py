@@ -21,6 +21,11 @@ from train.preprocess import denormalize_joints, fit_plane, object_crop, refine_
 from train.run import load_model
 
 MAX_GRAPHS = 8  # traced input shapes kept per estimator; other shapes run eagerly
+# Full frames: after the first estimate, crop again around its keypoint centroid (training crops are
+# centred on the true one) and estimate again. The detected centre of a hand is pulled towards the
+# forearm (median 40 mm off): test_full mean, para, 100 frames, 0 -> 1 pass: hand 49.4 -> 21.8 mm,
+# fish 3.28 -> 3.24, mouse 10.69 -> 10.89.
+RECENTRE = 1
 DEPTH_RANGE_MM = (150.0, 4000.0)
 
 
@@ -121,21 +126,27 @@ def detect(depth_mm: np.ndarray, k: Intrinsics, cube_mm: float, gate_mm: float, 
 class PoseEstimator:
     """Load a run (para, seq with its para, or any other method) and estimate poses."""
 
-    def __init__(self, run: Path, cfg, skel, model: torch.nn.Module, cube_mm: float):
+    def __init__(self, run: Path, cfg, skel, model: torch.nn.Module, cube_mm: float, recentre: int = RECENTRE):
         self.run, self.cfg, self.skel, self.model, self.cube_mm = run, cfg, skel, model.eval(), cube_mm
-        self.floor = floor_of(cfg)
+        self.floor, self.recentre = floor_of(cfg), recentre
         self.graphs: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
 
     @classmethod
-    def load(cls, run_dir: str | Path) -> PoseEstimator:
+    def load(cls, run_dir: str | Path, recentre: int = RECENTRE) -> PoseEstimator:
+        """``recentre``: passes that re-centre the cube on the estimate (see :meth:`estimate_batch`)."""
         cfg, skel, model, cube = load_model(Path(run_dir))
-        return cls(Path(run_dir), cfg, skel, model, cube)
+        return cls(Path(run_dir), cfg, skel, model, cube, recentre)
 
     @torch.no_grad()
     def predict_crops(self, images: torch.Tensor, centers: torch.Tensor) -> np.ndarray:
         """Normalised crops (B, 1, R, R) and their centres (B, 3) mm -> keypoints (B, T, 3) mm."""
         out = self.graph(images, centers)(images, centers)
         return denormalize_joints(out.double(), centers.double(), self.cube_mm).numpy()
+
+    def predict_batch(self, crops: Sequence[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+        """(network input, centre mm) pairs -> keypoints (B, T, 3) mm."""
+        images = torch.from_numpy(np.stack([c[0] for c in crops]))[:, None]
+        return self.predict_crops(images, torch.from_numpy(np.stack([c[1] for c in crops])).float())
 
     def graph(self, images: torch.Tensor, centers: torch.Tensor) -> torch.nn.Module:
         """The model traced and frozen for this input shape (seq's 21-23 small stages run ~2.5x
@@ -160,21 +171,35 @@ class PoseEstimator:
             return Estimate(None, reason=f"no object within {DEPTH_RANGE_MM[0]:.0f}-{DEPTH_RANGE_MM[1]:.0f} mm")
         return object_crop(d, k, center, self.cube_mm, self.cfg.input_px, self.floor), center
 
+    def crop_around(self, depth: np.ndarray, intrinsics, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(network input, centre) of the cube around an estimate's keypoint centroid, refined as
+        training's crops are around the true centroid."""
+        d = check_depth(depth)
+        k = as_intrinsics(intrinsics, d.shape)
+        guess = keypoints.mean(0).astype(np.float64)
+        refined = refine_center(d, k, guess, self.cube_mm, self.cfg.gate_mm, self.floor)
+        c = guess if refined is None else refined
+        return object_crop(d, k, c, self.cube_mm, self.cfg.input_px, self.floor), c
+
     def estimate(self, depth: np.ndarray, intrinsics) -> Estimate:
         """One full frame (H, W) in mm (uint16 or float) -> Estimate."""
         return self.estimate_batch([depth], [intrinsics])[0]
 
     def estimate_batch(self, depths: Sequence[np.ndarray], intrinsics: Sequence) -> list[Estimate]:
-        """Many frames at once: detection per frame, one network pass for all found objects."""
+        """Many frames at once: detection per frame, one network pass for all found objects, then
+        ``recentre`` passes, each cropping again around the last estimate's keypoint centroid."""
         if len(depths) != len(intrinsics):
             raise ValueError(f"estimate_batch: {len(depths)} frames but {len(intrinsics)} intrinsics")
         prepared = [self.prepare(d, k) for d, k in zip(depths, intrinsics, strict=True)]
         found = [i for i, p in enumerate(prepared) if not isinstance(p, Estimate)]
         out: list[Estimate] = [p if isinstance(p, Estimate) else Estimate(None) for p in prepared]
-        if found:
-            images = torch.from_numpy(np.stack([prepared[i][0] for i in found]))[:, None]
-            centers = torch.from_numpy(np.stack([prepared[i][1] for i in found])).float()
-            kps = self.predict_crops(images, centers)
-            for j, i in enumerate(found):
-                out[i] = Estimate(kps[j].astype(np.float32), prepared[i][1])
+        if not found:
+            return out
+        crops = [prepared[i] for i in found]
+        kps = self.predict_batch(crops)
+        for _ in range(self.recentre):
+            crops = [self.crop_around(depths[i], intrinsics[i], kp) for i, kp in zip(found, kps, strict=True)]
+            kps = self.predict_batch(crops)
+        for j, i in enumerate(found):
+            out[i] = Estimate(kps[j].astype(np.float32), crops[j][1])
         return out

@@ -148,3 +148,21 @@ def test_calls_per_second_leaves_out_a_graph_s_slow_first_calls():
 
     rate = calls_per_second(fn, repeats=1)
     assert 100 < rate < 205, rate  # steady: 1 / 5 ms = 200; timing the second call would give 10
+
+
+def test_recentring_on_the_true_keypoints_gives_the_training_crop(runs: Path, tiny_data: Path) -> None:
+    """The second pass centres its cube on a full frame where train.data centres the same sample's
+    stored view (their sensor noise differs, so the images are not compared pixel by pixel)."""
+    from train.data import prepare
+
+    est = PoseEstimator.load(runs / "mouse" / "para-tiny")
+    folder = tiny_data / "mouse" / "test_full"
+    split = Split(folder)
+    oracle = prepare(folder, est.skel, est.cfg, cache=False)
+    offsets = []
+    for i in range(len(split)):
+        s = split[i]
+        _, center = est.crop_around(s["full"], _camera(split), s["keypoints"])
+        offsets.append(np.linalg.norm(center - oracle.centers[i].numpy()))
+    # mm; the floor is fitted to a different view, so a frame beside a cage wall can be ~17 mm off
+    assert np.median(offsets) < 5.0, offsets
