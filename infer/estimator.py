@@ -90,12 +90,20 @@ def _largest_blob(mask: np.ndarray) -> np.ndarray:
     return labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
 
 
-def _facing(pts: np.ndarray, normal: np.ndarray, max_deg: float = 60.0) -> np.ndarray:
-    """Pixels whose surface is within ``max_deg`` of parallel to the plane of ``normal``
-    (an animal's back, not a wall's face)."""
-    n = np.cross(np.gradient(pts, axis=1), np.gradient(pts, axis=0))
+def _facing(pts: np.ndarray, normal: np.ndarray, where: np.ndarray, max_deg: float = 60.0) -> np.ndarray:
+    """The pixels of ``where`` whose surface is within ``max_deg`` of parallel to the plane of
+    ``normal`` (an animal's back, not a wall's face); tangents as np.gradient's, at those pixels only
+    (np.gradient and np.cross over a whole 1024^2 frame took 90 of its 160 ms)."""
+    h, w = where.shape
+    v, u = np.nonzero(where)
+    u0, u1, v0, v1 = np.maximum(u - 1, 0), np.minimum(u + 1, w - 1), np.maximum(v - 1, 0), np.minimum(v + 1, h - 1)
+    a = (pts[v, u1] - pts[v, u0]) / (u1 - u0)[:, None]
+    b = (pts[v1, u] - pts[v0, u]) / (v1 - v0)[:, None]
+    n = np.cross(a, b)
     cos = np.abs(n @ normal) / np.maximum(np.linalg.norm(n, axis=-1), 1e-9)
-    return cos > np.cos(np.radians(max_deg))
+    out = np.zeros_like(where)
+    out[v, u] = cos > np.cos(np.radians(max_deg))
+    return out
 
 
 def detect(depth_mm: np.ndarray, k: Intrinsics, cube_mm: float, gate_mm: float, floor: tuple[float, float] | None,
@@ -116,7 +124,7 @@ def detect(depth_mm: np.ndarray, k: Intrinsics, cube_mm: float, gate_mm: float, 
         flat = pts[valid]
         n, d = fit_plane(flat[:: max(1, len(flat) // 3000)], np.random.default_rng(0), iters=64)
         height = pts @ n - d
-        mask = valid & (height > floor[0]) & (height < floor[1]) & _facing(pts, n)
+        mask = _facing(pts, n, valid & (height > floor[0]) & (height < floor[1]))
     mask = _largest_blob(mask)
     if mask.sum() < 10:
         return None

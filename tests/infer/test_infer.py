@@ -166,3 +166,19 @@ def test_recentring_on_the_true_keypoints_gives_the_training_crop(runs: Path, ti
         offsets.append(np.linalg.norm(center - oracle.centers[i].numpy()))
     # mm; the floor is fitted to a different view, so a frame beside a cage wall can be ~17 mm off
     assert np.median(offsets) < 5.0, offsets
+
+
+def test_facing_matches_the_cross_product_of_the_surface_tangents() -> None:
+    """Face-up pixels of a mask against np.gradient, np.cross and np.linalg.norm over a random surface."""
+    from infer.estimator import _facing
+
+    rng = np.random.default_rng(0)
+    v, u = np.mgrid[0:40, 0:50].astype(np.float64)
+    pts = np.stack([u, v, 1.5 * rng.standard_normal((40, 50))], -1)
+    normal = np.array([0.1, -0.2, 0.97]) / np.linalg.norm([0.1, -0.2, 0.97])
+    n = np.cross(np.gradient(pts, axis=1), np.gradient(pts, axis=0))
+    oracle = np.abs(n @ normal) / np.linalg.norm(n, axis=-1) > np.cos(np.radians(60))
+    assert 0.2 < oracle.mean() < 0.8  # both kinds of pixel present
+    where = rng.random((40, 50)) < 0.5
+    where[0], where[:, -1] = True, True  # the frame's edges, where np.gradient is one-sided
+    assert np.array_equal(_facing(pts, normal, where), oracle & where)
