@@ -150,7 +150,7 @@ def test_calls_per_second_leaves_out_a_graph_s_slow_first_calls():
     assert 100 < rate < 205, rate  # steady: 1 / 5 ms = 200; timing the second call would give 10
 
 
-def test_recentring_on_the_true_keypoints_gives_the_training_crop(runs: Path, tiny_data: Path) -> None:
+def test_recentring_on_the_true_keypoints_gives_the_training_centre(runs: Path, tiny_data: Path) -> None:
     """The second pass centres its cube on a full frame where train.data centres the same sample's
     stored view (their sensor noise differs, so the images are not compared pixel by pixel)."""
     from train.data import prepare
