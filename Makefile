@@ -53,7 +53,7 @@ demo: $(STAMP)
 TABLE_SIZE ?= $(if $(filter paper,$(PRESET)),full,table)
 TABLE_ARGS ?=  # e.g. --resume --redo seq eval: reuse finished steps, run those again
 paper-table: $(STAMP)
-	$(PY) -m infer.paper_table --preset $(PRESET) --size $(TABLE_SIZE) --workers $(WORKERS) $(TABLE_ARGS)
+	$(PY) -m bench.paper_table --preset $(PRESET) --size $(TABLE_SIZE) --workers $(WORKERS) $(TABLE_ARGS)
 
 bench-train: $(STAMP)
 	$(PY) -m bench.train

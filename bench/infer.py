@@ -15,15 +15,14 @@ import skeletons
 from infer.export import Exported
 from infer.timing import calls_per_second
 from train.config import resolve
-from train.models import Para, Seq
+from train.methods import build
 
 
 def model_for(obj: str, method: str, preset: str) -> tuple[torch.nn.Module, int]:
     cfg = resolve(obj, method, preset)
     skel = skeletons.load(obj)
     torch.manual_seed(0)
-    para = Para(cfg, skel, 150.0)
-    model = Seq(cfg, skel, 150.0, para) if method == "seq" else para
+    model = build(cfg, skel, 150.0)
     for p in model.parameters():  # untrained heads are zero; give every stage real work
         if p.dim() == 2 and not p.any():
             torch.nn.init.normal_(p, std=1e-3)

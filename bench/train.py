@@ -11,7 +11,8 @@ import torch
 
 import skeletons
 from train.config import resolve
-from train.models import Seq, build, keypoint_loss
+from train.methods import NAMES, build
+from train.models import Seq, keypoint_loss
 
 
 def samples_per_s(obj: str, method: str, preset: str, batch: int | None, steps: int) -> float:
@@ -51,7 +52,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{'preset':6s} {'object':6s} {'method':9s} {'batch':>5s} {'samples/s':>10s}")
     for preset, batch, steps in (("fast", None, 10), ("paper", 16, 3)):
         for obj in ("mouse", "fish", "hand"):
-            for method in ("baseline", "deepprior", "para", "para-dof", "seq"):
+            for method in NAMES:
                 if preset == "paper" and method in ("deepprior", "para-dof"):
                     continue  # same trunk as baseline / para
                 rate = samples_per_s(obj, method, preset, batch, steps)

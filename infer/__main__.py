@@ -50,7 +50,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             res = evaluate(args.object, args.runs, args.data, args.out, args.preset, args.limit)
             for m, r in res["methods"].items():
-                print(f"{args.object} {m:9s} mean {r['mean_mm']:6.1f} mm  FPS b1 {r['fps_batch1']:7.0f}  b64 {r['fps_batch64']:7.0f}")
+                mean = r["sets"][res["table_set"]]["mean_mm"]
+                print(f"{args.object} {m:9s} mean {mean:6.2f} mm ({res['table_set']})  network FPS b1 {r['fps_batch1']:7.0f}  "
+                      f"b64 {r['fps_batch64']:7.0f}")
             print(args.out / args.object / "report.md")
         elif args.cmd == "predict":
             return _predict(args)

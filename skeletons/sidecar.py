@@ -6,12 +6,13 @@ errors. The ``synth`` section is kept as a mapping for the data generator to val
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 
+from skeletons.config import STRICT, ConfigError, PositiveFloat, PositiveInt, load
 from skeletons.urdf import URDFError
 
 _KEYS = {"keypoints", "subsets", "camera", "cube_mm", "synth", "description"}
@@ -25,15 +26,20 @@ class Camera:
     distance: range of object distances from the camera, metres.
     """
 
-    width: int = 640
-    height: int = 480
-    fx: float = 575.8
-    fy: float = 575.8
+    __pydantic_config__ = STRICT
+    width: PositiveInt = 640
+    height: PositiveInt = 480
+    fx: PositiveFloat = 575.8
+    fy: PositiveFloat = 575.8
     cx: float = 320.0
     cy: float = 240.0
-    view: str = "front"
-    distance: tuple[float, float] = (0.5, 0.8)
+    view: Literal["top", "front"] = "front"
+    distance: tuple[PositiveFloat, PositiveFloat] = (0.5, 0.8)
     sensor: str = "structured_light"
+
+    def __post_init__(self) -> None:
+        if not self.distance[0] <= self.distance[1]:
+            raise ValueError(f"camera.distance={list(self.distance)}: expected [near, far] metres with near <= far")
 
 
 @dataclass(frozen=True)
@@ -53,18 +59,10 @@ def _fail(path: Path, msg: str) -> URDFError:
 
 
 def _camera(path: Path, raw: Any) -> Camera:
-    if not isinstance(raw, dict):
-        raise _fail(path, f"camera must be a mapping, got {raw!r}")
-    known = {f.name for f in fields(Camera)}
-    unknown = sorted(set(raw) - known)
-    if unknown:
-        raise _fail(path, f"camera: unknown keys {unknown}; expected some of {sorted(known)}")
-    vals = dict(raw)
-    if "distance" in vals:
-        vals["distance"] = tuple(float(v) for v in vals["distance"])
-    if vals.get("view", "front") not in ("top", "front"):
-        raise _fail(path, f"camera.view is {vals['view']!r}, expected 'top' or 'front'")
-    return Camera(**vals)
+    try:
+        return load(Camera, raw, f"{path}: camera")
+    except ConfigError as e:
+        raise URDFError(str(e)) from None
 
 
 def load_sidecar(urdf_path: Path) -> Sidecar:

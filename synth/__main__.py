@@ -37,8 +37,21 @@ def _shards(text: str) -> tuple[int, int]:
     return int(lo), int(hi)
 
 
+def _positive(flag: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = 0
+        if value <= 0:
+            raise argparse.ArgumentTypeError(f"{flag} {text}: expected a positive number of samples" if flag == "--n"
+                                             else f"{flag} {text}: expected a positive integer")
+        return value
+    return parse
+
+
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--workers", type=int, default=2, help="render processes (default 2)")
+    p.add_argument("--workers", type=_positive("--workers"), default=2, help="render processes (default 2)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--package-dir", action="append", default=[], help="folder holding package:// packages")
     p.add_argument("--allow-outside", action="store_true", help="accept meshes outside the URDF's folder")
@@ -56,7 +69,7 @@ def cmd_generate(argv: Sequence[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m synth", description="Render one split.")
     ap.add_argument("--object", required=True, help="mouse, fish, hand or a path to a URDF")
     ap.add_argument("--split", default="train")
-    ap.add_argument("--n", type=int, required=True)
+    ap.add_argument("--n", type=_positive("--n"), required=True)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--shards", type=_shards, help="render only shards I:J (array jobs on several machines)")
     _common(ap)
@@ -113,7 +126,7 @@ def cmd_verify(argv: Sequence[str]) -> int:
 def cmd_render(argv: Sequence[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m synth render", description="Preview any URDF as labelled depth.")
     ap.add_argument("urdf")
-    ap.add_argument("--n", type=int, default=16)
+    ap.add_argument("--n", type=_positive("--n"), default=16)
     ap.add_argument("--out", type=Path, help="split folder (default data/render/<urdf stem>)")
     _common(ap)
     args = ap.parse_intermixed_args(argv)

@@ -13,7 +13,8 @@ import sys
 from collections.abc import Sequence
 
 from synth.shards import DataError
-from train.config import METHODS, ConfigError, resolve
+from train.config import ConfigError, resolve
+from train.methods import NAMES, method
 from train.run import RunError, run_dir
 
 
@@ -21,7 +22,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m train", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--object", required=True)
-    ap.add_argument("--method", required=True, choices=METHODS)
+    ap.add_argument("--method", required=True, choices=NAMES)
     ap.add_argument("--preset", default="fast")
     ap.add_argument("--resume", action="store_true", help="continue the run's checkpoint (default: start afresh)")
     ap.add_argument("--stop-after", type=int, help="stop (checkpointed) after this many steps")
@@ -33,7 +34,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         folder = run_dir(cfg)
         if folder.exists() and not args.resume:
             shutil.rmtree(folder)
-        if cfg.method == "seq":
+        if method(cfg.method).trainer == "stages":
             from train.seq import train_seq
 
             metrics = train_seq(cfg, progress=not args.quiet)

@@ -22,7 +22,7 @@ from train.preprocess import normalize_joints, object_crop, refine_center
 
 
 def floor_of(cfg: TrainConfig) -> tuple[float, float] | None:
-    return (cfg.floor_band[0], cfg.floor_band[1]) if len(cfg.floor_band) == 2 else None
+    return None if cfg.floor_band is None else (cfg.floor_band[0], cfg.floor_band[1])
 
 
 @dataclass

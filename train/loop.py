@@ -25,7 +25,8 @@ import skeletons
 from skeletons.skeleton import resolve_path
 from train.config import TrainConfig
 from train.data import Prepared, augment, prepare
-from train.models import DeepPrior, build, keypoint_loss, mean_error_mm
+from train.methods import build, method
+from train.models import keypoint_loss, mean_error_mm
 from train.run import CONFIG, META, METRICS, load_state, load_weights, run_dir, save_json, save_state, save_weights
 
 
@@ -60,6 +61,12 @@ def batch_indices(n: int, batch: int, step: int, seed: int) -> np.ndarray:
 
 def step_generator(seed: int, step: int) -> torch.Generator:
     return torch.Generator().manual_seed(seed * 1_000_003 + step)
+
+
+def optimizer(params, cfg: TrainConfig, steps: int) -> tuple[torch.optim.Optimizer, torch.optim.lr_scheduler.LRScheduler]:
+    """Adam and its cosine schedule to 5% of the rate over ``steps``: one recipe for networks and seq stages."""
+    opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    return opt, torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(steps, 1), eta_min=cfg.lr * 0.05)
 
 
 def load_data(cfg: TrainConfig, skel: skeletons.Skeleton) -> tuple[Prepared, Prepared]:
@@ -113,10 +120,10 @@ def train(cfg: TrainConfig, stop_after: int | None = None, progress: bool = True
     folder = run_dir(cfg)
     torch.manual_seed(cfg.seed)
     model = build(cfg, skel, train_set.cube_mm)
-    if isinstance(model, DeepPrior):
-        model.init_pca(train_set.joints)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.steps, eta_min=cfg.lr * 0.05)
+    init = method(cfg.method).init
+    if init is not None:
+        init(model, train_set.joints)
+    opt, sched = optimizer(model.parameters(), cfg, cfg.steps)
     start, history = 0, []
     state = load_state(folder)
     if state is not None:

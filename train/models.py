@@ -211,9 +211,9 @@ class Seq(nn.Module):
     ``g_{1:t} <- g_{1:t} e^dxi_t`` with ``dxi_t = Ad_{g_{1:t}^-1} eta`` (:func:`adjoint_inverse`): the
     same update on the manifold, in the coordinates the image shows."""
 
-    def __init__(self, cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float, para: Para):
+    def __init__(self, cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float, para: Para | None = None):
         super().__init__()
-        self.para = para
+        self.para = para if para is not None else Para(cfg, skel, cube_mm)
         for p in self.para.parameters():
             p.requires_grad_(False)
         self.parents = list(skel.parents)
@@ -273,13 +273,6 @@ class Seq(nn.Module):
             lt = self.update(t, image, center, g_parent, local) if t < n else local[:, t]
             g.append(lt if g_parent is None else g_parent @ lt)
         return transform_points(torch.stack(g, 1), self.para.home)
-
-
-def build(cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float, para: Para | None = None) -> nn.Module:
-    """The network of ``cfg.method``."""
-    if cfg.method == "seq":
-        return Seq(cfg, skel, cube_mm, para if para is not None else Para(cfg, skel, cube_mm))
-    return {"baseline": Baseline, "deepprior": DeepPrior, "para": Para, "para-dof": ParaDof}[cfg.method](cfg, skel, cube_mm)
 
 
 def keypoint_loss(pred: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:

@@ -26,24 +26,35 @@ class RunError(RuntimeError):
     """A run folder that is missing pieces or does not match; the message names the file."""
 
 
+def run_folder(runs: str | Path, obj: str, method: str, preset: str, run_name: str = "") -> Path:
+    """``<runs>/<object>/<method>-<preset>[-<run_name>]``: the one place that names run folders."""
+    return Path(runs) / obj / (f"{method}-{preset}" + (f"-{run_name}" if run_name else ""))
+
+
 def run_dir(cfg: TrainConfig) -> Path:
-    name = f"{cfg.method}-{cfg.preset}" + (f"-{cfg.run_name}" if cfg.run_name else "")
-    return Path(cfg.runs) / cfg.object / name
+    return run_folder(cfg.runs, cfg.object, cfg.method, cfg.preset, cfg.run_name)
 
 
-def _atomic(path: Path, write) -> None:
+def find_runs(runs: str | Path, obj: str, preset: str, methods: tuple[str, ...]) -> dict[str, Path]:
+    """Finished runs (with metrics.json) of each of ``methods`` for the object and preset."""
+    found = {m: run_folder(runs, obj, m, preset) for m in methods}
+    return {m: f for m, f in found.items() if (f / METRICS).is_file()}
+
+
+def atomic_write(path: Path, write) -> None:
+    """``write(tmp)`` then rename onto ``path``: a reader never sees a half-written file."""
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
     write(tmp)
     os.replace(tmp, path)
 
 
 def save_json(path: Path, obj: Any) -> None:
-    _atomic(path, lambda p: p.write_text(json.dumps(obj, indent=1)))
+    atomic_write(path, lambda p: p.write_text(json.dumps(obj, indent=1)))
 
 
 def save_weights(model: nn.Module, folder: Path) -> None:
     state = {k: v.detach().contiguous().clone() for k, v in model.state_dict().items()}
-    _atomic(folder / WEIGHTS, lambda p: save_file(state, str(p)))
+    atomic_write(folder / WEIGHTS, lambda p: save_file(state, str(p)))
 
 
 def load_weights(model: nn.Module, folder: Path) -> None:
@@ -58,7 +69,7 @@ def load_weights(model: nn.Module, folder: Path) -> None:
 
 
 def save_state(folder: Path, state: dict[str, Any]) -> None:
-    _atomic(folder / STATE, lambda p: torch.save(state, p))
+    atomic_write(folder / STATE, lambda p: torch.save(state, p))
 
 
 def load_state(folder: Path) -> dict[str, Any] | None:
@@ -75,7 +86,7 @@ def load_config(folder: Path) -> TrainConfig:
 
 def load_model(folder: Path) -> tuple[TrainConfig, skeletons.Skeleton, nn.Module, float]:
     """(config, skeleton, network with its weights, cube mm) of a finished or checkpointed run."""
-    from train.models import build
+    from train.methods import build
 
     folder = Path(folder)
     cfg = load_config(folder)

@@ -10,7 +10,6 @@ t is paper Eq. 8 over keypoint t and its descendants, the keypoints its action m
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -24,9 +23,9 @@ import skeletons
 from skeletons.lie import exp
 from train.config import TrainConfig
 from train.data import Prepared
-from train.loop import batch_indices, evaluate, load_data, per_keypoint_mm, step_generator, train, write_meta
+from train.loop import batch_indices, evaluate, load_data, optimizer, per_keypoint_mm, step_generator, train, write_meta
 from train.models import Para, Seq, keypoint_loss, mean_error_mm
-from train.run import METRICS, RunError, load_config, load_weights, run_dir, save_json, save_weights
+from train.run import METRICS, RunError, atomic_write, load_config, load_weights, run_dir, save_json, save_weights
 
 PARA_NETWORK = ("input_px", "net", "twist_scale", "root_rotation_scale")  # what seq rebuilds para from
 
@@ -78,8 +77,7 @@ def train_stage(model: Seq, cfg: TrainConfig, data: Prepared, states: torch.Tens
                 subtree: list[int]) -> None:
     """Fit stage t alone on (image, state) pairs with the subtree's Eq. 8 loss."""
     stage = model.stages[t]
-    opt = torch.optim.Adam(stage.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(steps, 1), eta_min=cfg.lr * 0.05)
+    opt, sched = optimizer(stage.parameters(), cfg, steps)
     weights = torch.zeros(states.shape[1])
     weights[subtree] = 1.0
     for step in range(steps):
@@ -98,8 +96,9 @@ def train_stage(model: Seq, cfg: TrainConfig, data: Prepared, states: torch.Tens
 
 
 def fit(model: Seq, cfg: TrainConfig, train_set: Prepared, val_set: Prepared, rollin: str, steps: int,
-        init_train: torch.Tensor, progress: bool) -> list[float]:
-    """Train every stage in order with the given roll-in; returns the val error after each stage.
+        init_train: torch.Tensor, progress: bool) -> tuple[list[float], list[int]]:
+    """Train every stage in order with the given roll-in; returns the val error after each stage
+    and the stages that were reset.
 
     A stage that leaves the validation error higher than before it is reset to the identity:
     a bad stage would otherwise hand its outliers to every stage after it (the fish's stage 14
@@ -107,7 +106,7 @@ def fit(model: Seq, cfg: TrainConfig, train_set: Prepared, val_set: Prepared, ro
     tree = model.tree
     learned, reference = init_train.clone(), init_train.clone()
     rng = np.random.default_rng(cfg.seed)
-    curve = []
+    curve, resets = [], []
     before = float(evaluate_upto(model, val_set, 0).mean())
     for t in tqdm(range(len(model.stages)), disable=not progress, desc=f"seq stages ({rollin})", unit="stage"):
         if rollin == "learned":
@@ -121,13 +120,14 @@ def fit(model: Seq, cfg: TrainConfig, train_set: Prepared, val_set: Prepared, ro
         after = float(evaluate_upto(model, val_set, t + 1).mean())
         if not after <= before:  # worse on validation (or not finite): keep the state as it was
             model.stages[t].reset()
+            resets.append(t)
             after = before
         learned = run_stages(model, train_set, learned, t)
         with torch.no_grad():
             reference = reference_action(model, reference, train_set.joints, t)
         curve.append(after)
         before = after
-    return curve
+    return curve, resets
 
 
 @torch.no_grad()
@@ -144,7 +144,7 @@ def cached_initial_states(model: Seq, data: Prepared, folder: Path) -> torch.Ten
         if cached.shape[0] == len(data):
             return cached
     states = initial_states(model, data)
-    save_file({"local": states.contiguous()}, str(path))
+    atomic_write(path, lambda p: save_file({"local": states.contiguous()}, str(p)))
     return states
 
 
@@ -168,7 +168,7 @@ def train_seq(cfg: TrainConfig, progress: bool = True, data: tuple[Prepared, Pre
     model = fresh()
     init_train = cached_initial_states(model, train_set, folder)
     para_val = float(evaluate_upto(model, val_set, 0).mean())
-    curve = fit(model, cfg, train_set, val_set, cfg.seq.rollin, cfg.seq.steps, init_train, progress)
+    curve, resets = fit(model, cfg, train_set, val_set, cfg.seq.rollin, cfg.seq.steps, init_train, progress)
     save_weights(model, folder)
     seconds = time.perf_counter() - t0
     errs = evaluate(model, val_set)
@@ -176,14 +176,14 @@ def train_seq(cfg: TrainConfig, progress: bool = True, data: tuple[Prepared, Pre
     if cfg.seq.ablation:
         for rollin in ("learned", "reference", "dagger"):
             other = fresh()
-            ablation[rollin] = fit(other, cfg, train_set, val_set, rollin, cfg.seq.ablation_steps, init_train, False)[-1]
+            ablation[rollin] = fit(other, cfg, train_set, val_set, rollin, cfg.seq.ablation_steps, init_train, False)[0][-1]
     metrics = {"object": cfg.object, "method": "seq", "preset": cfg.preset, "rollin": cfg.seq.rollin,
                "val_mean_mm": float(errs.mean()), "val_median_mm": float(np.median(errs)),
                "val_per_keypoint_mm": per_keypoint_mm(model, val_set), "para_val_mean_mm": para_val,
-               "val_mean_mm_after_stage": curve, "train_seconds": seconds, "para_run": str(para_dir),
+               "val_mean_mm_after_stage": curve, "stages_reset": resets, "train_seconds": seconds, "para_run": str(para_dir),
                "rollin_ablation": {"steps_per_stage": cfg.seq.ablation_steps, "val_mean_mm": ablation},
                "train_samples": len(train_set),
                "train_samples_per_s": len(model.stages) * cfg.seq.steps * cfg.batch / max(seconds, 1e-9)}
     save_json(folder / METRICS, metrics)
-    (folder / "history.json").write_text(json.dumps(curve))
+    save_json(folder / "history.json", curve)
     return metrics

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from infer.estimator import PoseEstimator
 from infer.evaluate import evaluate
@@ -14,7 +15,9 @@ from infer.export import export_onnx
 from synth.camera import Intrinsics
 from synth.shards import Split
 from train.config import resolve
+from train.data import prepare
 from train.loop import train
+from train.run import load_model
 from train.seq import train_seq
 
 
@@ -87,10 +90,20 @@ def test_eval_writes_every_report_file(runs: Path, tiny_data: Path, tmp_path: Pa
                  "worst.png", "seq_refinement.png"):
         assert (folder / name).stat().st_size > 200, name
     assert set(res["methods"]) == {"baseline", "para", "seq"}
+    split = Split(tiny_data / "mouse" / "test")
+    gt = split.batch(np.arange(len(split)), keys=("keypoints",))["keypoints"]
+    cfg, skel, model, cube = load_model(runs / "mouse" / "para-tiny")  # the eager network, not the estimator's traced graph
+    data = prepare(tiny_data / "mouse" / "test", skel, cfg)
+    with torch.no_grad():
+        own = (model(data.images, data.centers).double() * cube / 2 + data.centers[:, None].double()).numpy()
+    assert res["methods"]["para"]["sets"]["all"]["mean_mm"] == pytest.approx(np.linalg.norm(own - gt, axis=-1).mean(), rel=1e-4)
     for r in res["methods"].values():
-        assert r["fps_batch1"] > 0 and r["full_frames"]["frames"] == 6 and np.isfinite(r["mean_mm"])
+        ff = r["full_frames"]
+        assert r["fps_batch1"] > 0 and ff["frames"] == 6 and ff["found"] + ff["missed"] == 6
+    assert res["methods"]["seq"]["stages_reset"] is not None and len(res["methods"]["seq"]["stages_reset"]) <= 5
     text = (folder / "report.md").read_text()
-    assert "| deep-L2S-seq |" in text and "| CNN-baseline |" in text
+    assert "| deep-L2S-seq |" in text and "| CNN-baseline |" in text and "% found)" in text
+    assert "stages reset to the identity by validation" in text
 
 
 @pytest.mark.parametrize("method", ["para", "seq"])

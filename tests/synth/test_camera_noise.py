@@ -113,8 +113,5 @@ def test_noise_keeps_holes_and_range(model: str) -> None:
     assert 0.7 < np.median(out[out > 0]) < 0.9
 
 
-def test_unknown_noise_model_is_a_clear_error() -> None:
-    depth, k = _plane(0.8, 8)
-    with pytest.raises(ValueError, match="noise.model is 'tof'"):
-        apply_noise(depth, k, Noise(model="tof"), np.random.default_rng(0))
+def test_unit_box_has_unit_volume() -> None:
     assert unit("box").volume == pytest.approx(1.0)

@@ -19,7 +19,8 @@ from skeletons.lie import exp
 from train.config import resolve
 from train.data import augment, prepare
 from train.loop import train
-from train.models import Para, Seq, adjoint_inverse, build, canonical_home, patch_grid
+from train.methods import build
+from train.models import Para, Seq, adjoint_inverse, canonical_home, patch_grid
 from train.run import load_model, run_dir
 
 

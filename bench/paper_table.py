@@ -1,4 +1,4 @@
-"""python -m infer.paper_table [--preset fast] [--size table] [--objects mouse fish hand]
+"""python -m bench.paper_table [--preset fast] [--size table] [--objects mouse fish hand]
 
 The paper's protocol on the synthetic benchmark in one command (``make paper-table``): per object,
 render the data, train baseline, Deep Prior, para, para-dof and seq, evaluate on the test split,
@@ -22,8 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from infer.evaluate import PAPER_LABEL
-from train.config import METHODS
+from train.methods import METHODS, NAMES
 
 OBJECTS = ("mouse", "fish", "hand")
 
@@ -35,8 +34,6 @@ PAPER = {
     "hand": {"CNNs (Tompson et al.)": 21.00, "Deep prior": 20.00, "Deep model (Zhou et al.)": 16.90,
              "Feedback loop": 16.50, "Lie-X": 14.59, "CNN-baseline": 16.13, "deep-L2S-para": 15.84, "deep-L2S-seq": 14.15},
 }
-PAPER_NAME = {"baseline": "CNN-baseline", "deepprior": "Deep prior", "para": "deep-L2S-para", "seq": "deep-L2S-seq"}
-OUR_NAME = {**PAPER_LABEL, "para": "deep-L2S-para (free twists)"}  # beside para-dof's "(URDF joints)"
 SEQ_GAIN, SEQ_FPS = 0.85, 60.0  # the issue's targets: seq <= 0.85 x para, >= 60 FPS at batch 1
 
 
@@ -83,7 +80,7 @@ def plan(obj: str, preset: str, size: str, data: Path, runs: Path, results: Path
     steps = [Step(f"{obj}: synth", ["-m", "synth", "all", "--object", obj, "--size", size, "--root", str(data),
                                     "--workers", str(workers), "--quiet"])]
     steps += [Step(f"{obj}: train {m}", ["-m", "train", "--object", obj, "--method", m, "--preset", preset, "--quiet", *where])
-              for m in METHODS]
+              for m in NAMES]
     steps.append(Step(f"{obj}: eval", ["-m", "infer", "eval", "--object", obj, "--preset", preset, "--runs", str(runs),
                                        "--data", str(data), "--out", str(results)]))
     return steps
@@ -104,25 +101,27 @@ def _f(x: float | None, nd: int = 2) -> str:
 
 def object_section(obj: str, res: dict[str, Any], seq_metrics: dict[str, Any] | None, results: Path) -> tuple[list[str], list[str]]:
     """RESULTS.md's section of one object, and its lines of the target check."""
-    m = res["methods"]
-    hand = obj == "hand"
-    metric = "nyu14_mean_mm" if hand else "mean_mm"
+    table_set = res.get("table_set", "all")
+    m = {name: {**r, **r["sets"][table_set]} for name, r in res["methods"].items()}  # the table's keypoint set only
     lines = [f"## {obj}", "",
              f"Synthetic test split, {res['test_frames']} frames"
-             + (" (the hand's figure is NYU's 14 joints, as the paper's Table 7)" if hand else "")
-             + ". Right-hand column: **the paper's figures on its real data set, another data set**: they show the trend, not a target.",
+             + (" (the hand's keypoint set is NYU's 14 joints everywhere, as the paper's Table 7)" if table_set == "nyu14" else "")
+             + ". Right-hand column: **the paper's figures on its real data set, another data set**: they show the trend, not a target. "
+             "Network FPS: the network alone on prepared crops; pipeline FPS: detection, crops and network on full frames.",
              "",
-             "| method | ours: mean (mm) | median (mm) | full frames (mm) | FPS b=1 | FPS b=64 | paper, real data (mm) |",
-             "|---|---|---|---|---|---|---|"]
-    for meth in METHODS:
+             "| method | ours: mean (mm) | median (mm) | full frames: mean over found (found) | network FPS b=1 | network FPS b=64 "
+             "| pipeline FPS b=1 | paper, real data (mm) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for meth in NAMES:
         if meth not in m:
             continue
         r, ff = m[meth], m[meth].get("full_frames") or {}
-        full = "-" if ff.get("mean_mm") is None else f"{ff['mean_mm']:.2f} ({ff['missed']}/{ff['frames']} missed)"
-        paper = PAPER[obj].get(PAPER_NAME.get(meth, ""))
-        lines.append(f"| {OUR_NAME[meth]} | {_f(r[metric])} | {_f(r['median_mm'])} | {full} | {r['fps_batch1']:.0f} | "
-                     f"{r['fps_batch64']:.0f} | {_f(paper)} |")
-    others = [f"{k} {v:.2f}" for k, v in PAPER[obj].items() if k not in PAPER_NAME.values()]
+        full = "-" if ff.get("mean_mm_found") is None else f"{ff['mean_mm_found']:.2f} ({ff['found']}/{ff['frames']})"
+        pipe = ff.get("pipeline_fps_batch1")
+        paper = PAPER[obj].get(METHODS[meth].paper or "")
+        lines.append(f"| {METHODS[meth].label} | {_f(r['mean_mm'])} | {_f(r['median_mm'])} | {full} | {r['fps_batch1']:.0f} | "
+                     f"{r['fps_batch64']:.0f} | {'-' if pipe is None else f'{pipe:.0f}'} | {_f(paper)} |")
+    others = [f"{k} {v:.2f}" for k, v in PAPER[obj].items() if k not in {x.paper for x in METHODS.values()}]
     lines += ["", f"Other methods in the paper's table (real data): {', '.join(others)}.", ""]
     rel = results.name + "/" + obj
     lines += [f"![largest keypoint error per frame]({rel}/cdf_max.png) ![mean keypoint error per frame]({rel}/cdf_mean.png)", "",
@@ -159,7 +158,8 @@ def twists_section(all_res: dict[str, dict[str, Any]]) -> list[str]:
     for obj, res in all_res.items():
         m = res["methods"]
         if "para" in m and "para-dof" in m:
-            a, b = m["para"]["mean_mm"], m["para-dof"]["mean_mm"]
+            ts = res.get("table_set", "all")
+            a, b = m["para"]["sets"][ts]["mean_mm"], m["para-dof"]["sets"][ts]["mean_mm"]
             lines.append(f"| {obj} | {a:.2f} | {b:.2f} | {b / a:.2f} |")
     return lines + [""]
 
@@ -168,7 +168,7 @@ def write_results(path: Path, args: argparse.Namespace, steps: list[Step], all_r
                   runs: Path, started: str, sha: str) -> None:
     total = sum(s.seconds for s in steps)
     lines = ["# Results: the paper's tables on the synthetic benchmark", "",
-             f"Made by `make paper-table PRESET={args.preset}` (`python -m infer.paper_table --preset {args.preset} --size {args.size}`), "
+             f"Made by `make paper-table PRESET={args.preset}` (`python -m bench.paper_table --preset {args.preset} --size {args.size}`), "
              f"last invoked {started} at commit `{sha}`, on {platform.node() or 'this machine'} "
              f"({os.cpu_count()} cores, {platform.processor() or platform.machine()}, no GPU unless stated). "
              f"Whole run: **{total / 60:.1f} minutes**.", "",
@@ -190,7 +190,7 @@ def write_results(path: Path, args: argparse.Namespace, steps: list[Step], all_r
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m infer.paper_table", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m bench.paper_table", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--preset", default="fast")
     ap.add_argument("--size", default="table", help="synth size: table (CPU, ~1 h) or full (the paper's sizes)")

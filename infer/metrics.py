@@ -1,0 +1,96 @@
+"""Evaluation figures as numbers: runs and a split in, errors and speeds out (no files, no plots)."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from infer.estimator import PoseEstimator
+from infer.timing import calls_per_second
+from synth.camera import Intrinsics
+from synth.shards import Split
+from train.data import Prepared
+
+
+@dataclass
+class CropResult:
+    """One method on the test split's crops: predictions (N, T, 3) mm and per-keypoint errors (N, T) mm."""
+
+    method: str
+    pred: np.ndarray
+    dist: np.ndarray
+
+
+def table_keypoints(skel) -> tuple[str, list[int]]:
+    """The keypoint set a report's main table uses: NYU-14 for the hand (the paper's Table 7), else all."""
+    if "nyu14" in skel.subsets:
+        return "nyu14", list(skel.subsets["nyu14"])
+    return "all", list(range(skel.num_keypoints))
+
+
+def predict(est: PoseEstimator, data: Prepared, batch: int = 256) -> np.ndarray:
+    """Keypoints (N, T, 3) mm of every prepared crop."""
+    n = len(data)
+    return np.concatenate([est.predict_crops(data.images[i : i + batch], data.centers[i : i + batch]) for i in range(0, n, batch)])
+
+
+def summary(dist: np.ndarray, keypoints: list[int]) -> dict[str, Any]:
+    """Mean, median and worst frame of the mean error over ``keypoints`` of errors (N, T) mm."""
+    per_frame = dist[:, keypoints].mean(1)
+    return {"mean_mm": float(per_frame.mean()), "median_mm": float(np.median(per_frame)), "worst_mm": float(per_frame.max()),
+            "max_mm_per_frame": dist[:, keypoints].max(1).tolist()}
+
+
+def network_fps(est: PoseEstimator, data: Prepared, batch: int, repeats: int = 20) -> float:
+    """Frames/s of the network alone on prepared crops at a batch size (median of timed repeats)."""
+    reps = max(1, batch // max(len(data), 1) + 1)
+    images = data.images[:batch].repeat(reps, 1, 1, 1)[:batch]
+    centers = data.centers[:batch].repeat(reps, 1)[:batch]
+    return batch * calls_per_second(lambda: est.predict_crops(images, centers), repeats)
+
+
+def split_intrinsics(split: Split) -> Intrinsics:
+    cam = split.manifest["settings"]["camera"]
+    return Intrinsics(cam["fx"], cam["fy"], cam["cx"], cam["cy"], cam["width"], cam["height"])
+
+
+def full_frames(est: PoseEstimator, folder: Path, keypoints: list[int], limit: int = 200) -> dict[str, Any]:
+    """Through detection on the full frames of a test_full split: the found rate beside the mean over
+    found frames (never one without the other), and the whole pipeline's frames/s at batch 1."""
+    if not (folder / "manifest.json").is_file():
+        return {}
+    split = Split(folder)
+    k = split_intrinsics(split)
+    n = min(limit, len(split))
+    errs, missed, t0 = [], 0, time.perf_counter()
+    for i in range(n):
+        s = split[i]
+        e = est.estimate(s["full"], k)
+        if not e.found:
+            missed += 1
+            continue
+        errs.append(float(np.linalg.norm(e.keypoints[keypoints] - s["keypoints"][keypoints], axis=-1).mean()))
+    seconds = time.perf_counter() - t0
+    return {"frames": n, "found": n - missed, "missed": missed, "found_rate": (n - missed) / max(n, 1),
+            "mean_mm_found": float(np.mean(errs)) if errs else None, "median_mm_found": float(np.median(errs)) if errs else None,
+            "pipeline_fps_batch1": n / seconds}
+
+
+def seq_resets(run: Path) -> list[int] | None:
+    """The stages of a seq run that validation reset to the identity (None: not a seq run)."""
+    path = Path(run) / "metrics.json"
+    metrics = json.loads(path.read_text()) if path.is_file() else {}
+    return metrics.get("stages_reset")
+
+
+def evaluate_crops(est: PoseEstimator, data: Prepared, gt: np.ndarray, method: str) -> CropResult:
+    """Predictions and errors of one method on prepared crops with ground truth (N, T, 3) mm."""
+    torch.set_num_threads(2)
+    pred = predict(est, data)
+    return CropResult(method, pred, np.linalg.norm(pred - gt, axis=-1))

@@ -1,0 +1,53 @@
+"""The evaluation report as Markdown: one keypoint set per table, FPS named for what it includes,
+full-frame errors beside their found rate."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from train.methods import METHODS, NAMES
+
+
+def _full(ff: dict[str, Any]) -> str:
+    if not ff or ff.get("mean_mm_found") is None:
+        return "-"
+    return f"{ff['mean_mm_found']:.1f} ({100 * ff['found_rate']:.1f}% found)"
+
+
+def table(results: dict[str, Any], subset: str) -> list[str]:
+    """Rows of the main table, on keypoint set ``subset`` (results["methods"][m]["sets"][subset])."""
+    head = ("| method | mean (mm) | median (mm) | worst frame (mm) | full frames: mean over found (found rate) | "
+            "network FPS b=1 | network FPS b=64 | pipeline FPS b=1 |")
+    lines = [head, "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"]
+    for m in NAMES:
+        r = results["methods"].get(m)
+        if r is None:
+            continue
+        s, ff = r["sets"][subset], r.get("full_frames", {})
+        pipe = ff.get("pipeline_fps_batch1")
+        lines.append(f"| {METHODS[m].label} | {s['mean_mm']:.2f} | {s['median_mm']:.2f} | {s['worst_mm']:.1f} | {_full(ff)} | "
+                     f"{r['fps_batch1']:.0f} | {r['fps_batch64']:.0f} | {'-' if pipe is None else f'{pipe:.0f}'} |")
+    return lines
+
+
+def markdown(results: dict[str, Any], sets: dict[str, str], has_seq: bool) -> str:
+    """report.md of one object: a table per keypoint set (``sets``: name -> title), then the figures."""
+    obj, n = results["object"], results["test_frames"]
+    md = [f"# {obj}: synthetic test split ({n} frames, preset {results['preset']})", "",
+          "Mean keypoint error in mm over the table's keypoints and all frames (the paper's metric), median and worst frame. "
+          "Network FPS: the network alone on prepared crops, batch 1 and 64, on this machine. Full frames: the test_full "
+          "split through detection; the mean is over the frames where the object was found, beside the found rate. "
+          "Pipeline FPS: detection, crops and network on full frames at batch 1.", ""]
+    for key, title in sets.items():
+        md += [f"## {title}", "", *table(results, key), ""]
+    resets = {m: r.get("stages_reset") for m, r in results["methods"].items() if r.get("stages_reset") is not None}
+    for m, reset in resets.items():
+        md += [f"{METHODS[m].label}: {len(reset)} of {results['num_keypoints']} stages reset to the identity by validation"
+               + (f" (stages {', '.join(map(str, reset))})." if reset else "."), ""]
+    md += [f"![largest error](cdf_max.png) ![mean error](cdf_mean.png) (x-axis to {results['curve_range_mm']:.0f} mm)", "",
+           "![per keypoint](per_keypoint.png)", "",
+           "Overlays: ground truth black, baseline blue, para red, seq green.", "", "![gallery](gallery.png)", "",
+           "Worst frames per method:", "", "![worst](worst.png)", ""]
+    if has_seq:
+        md += ["seq's keypoint-by-keypoint refinement of one frame:", "", "![seq](seq_refinement.png)", ""]
+    return "\n".join(md)

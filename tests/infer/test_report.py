@@ -1,0 +1,46 @@
+"""The report's numbers and tables against hand-computed figures (pure: no runs needed)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import skeletons
+from infer.figures import curve_range
+from infer.metrics import summary, table_keypoints
+from infer.report import markdown, table
+
+
+def test_summary_is_over_the_named_keypoints_only() -> None:
+    dist = np.array([[1.0, 2.0, 30.0], [3.0, 4.0, 50.0]])  # (N=2, T=3) mm
+    s = summary(dist, [0, 1])
+    assert s["mean_mm"] == pytest.approx(2.5) and s["median_mm"] == pytest.approx(2.5) and s["worst_mm"] == pytest.approx(3.5)
+    assert s["max_mm_per_frame"] == [2.0, 4.0]
+
+
+def test_hand_tables_use_nyu14_first() -> None:
+    name, kps = table_keypoints(skeletons.load("hand"))
+    assert name == "nyu14" and len(kps) == 14
+    assert table_keypoints(skeletons.load("mouse")) == ("all", [0, 1, 2, 3, 4])
+
+
+def test_curve_range_follows_the_errors() -> None:
+    assert curve_range({"para": np.linspace(0.5, 3.0, 100)}) == 3.0  # the fish: mm, not 0-80
+    assert curve_range({"para": np.linspace(0, 37, 100), "seq": np.linspace(0, 12, 100)}) == 40.0
+    assert curve_range({"para": np.full(10, 500.0)}) == 80.0
+
+
+def _res(found_rate: float = 0.95) -> dict:
+    ff = {"frames": 20, "found": 19, "missed": 1, "found_rate": found_rate, "mean_mm_found": 9.0, "pipeline_fps_batch1": 40.0}
+    sets = {"nyu14": {"mean_mm": 12.5, "median_mm": 11.0, "worst_mm": 40.0}, "all": {"mean_mm": 11.25, "median_mm": 10.0, "worst_mm": 38.0}}
+    return {"object": "hand", "test_frames": 20, "preset": "fast", "num_keypoints": 23, "curve_range_mm": 40.0,
+            "methods": {"seq": {"sets": sets, "full_frames": ff, "fps_batch1": 120.0, "fps_batch64": 900.0, "stages_reset": [3, 7]}}}
+
+
+def test_one_keypoint_set_per_table_and_found_rate_beside_full_frame_means() -> None:
+    rows = table(_res(), "nyu14")
+    assert rows[0].count("network FPS") == 2 and "pipeline FPS b=1" in rows[0]
+    assert rows[2] == "| deep-L2S-seq | 12.50 | 11.00 | 40.0 | 9.0 (95.0% found) | 120 | 900 | 40 |"
+    md = markdown(_res(), {"nyu14": "NYU-14", "all": "all 23 keypoints"}, True)
+    assert "## NYU-14" in md and "## all 23 keypoints" in md and "| deep-L2S-seq | 11.25 |" in md
+    assert "2 of 23 stages reset to the identity by validation (stages 3, 7)." in md

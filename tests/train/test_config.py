@@ -1,0 +1,71 @@
+"""The strict training configuration: every rule of the loader, checked on the values a user types."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from train.__main__ import main as train_main
+from train.config import ConfigError, TrainConfig, from_dict, resolve
+
+
+@pytest.mark.parametrize("override,message", [
+    ("steps=1.7", "steps=1.7: expected an integer"),
+    ("steps=-5", "steps=-5: expected a value greater than 0"),
+    ("batch=0", "batch=0: expected a value greater than 0"),
+    ("floor_band=[1,2,3]", "floor_band=[1, 2, 3]: expected at most 2 items, got 3"),
+    ("floor_band=[x,y]", "floor_band=['x', 'y']: expected a number"),
+    ("floor_band=[60,4]", "floor_band=[60.0, 4.0]: expected [lo, hi] mm above the floor with lo < hi"),
+    ("seq.rollin=dagr", "seq.rollin='dagr': expected 'learned', 'reference' or 'dagger'"),
+    ("seq.beta=1.5", "seq.beta=1.5: expected a value less than or equal to 1"),
+    ("seq.ablation=ture", "seq.ablation='ture': expected true or false"),
+    ("net.fc=[256, 12.5]", "net.fc=[256, 12.5]: expected an integer"),
+    ("lr=nan", "lr='nan': expected a finite number"),
+    ("stepz=5", "unknown key 'stepz'; expected one of ['object'"),
+    ("seq.patchh=0.5", "unknown key 'seq.patchh'; expected one of ['net', 'input_px', 'patch'"),
+    ("net.layers=[{out: 8, k: 3, strid: 2}]", "unknown key 'net.layers.0.strid'; expected one of ['out', 'k', 'stride'"),
+    ("steps", "override 'steps': expected key=value"),
+])
+def test_bad_overrides_are_one_line_errors(override: str, message: str) -> None:
+    with pytest.raises(ConfigError) as err:
+        resolve("mouse", "para", "fast", [override])
+    text = str(err.value)
+    assert message in text and "\n" not in text
+    assert text.startswith("preset fast: ") or override == "steps"
+
+
+def test_unknown_method_and_preset_are_refused() -> None:
+    with pytest.raises(ConfigError, match="method='paraa': expected 'baseline', 'deepprior', 'para', 'para-dof' or 'seq'"):
+        resolve("mouse", "paraa", "fast")
+    with pytest.raises(ConfigError, match=r"no such preset; expected one of \['fast', 'paper', 'tiny'\]"):
+        resolve("mouse", "para", "fastest")
+
+
+def test_values_keep_their_types() -> None:
+    cfg = resolve("mouse", "seq", "fast", ["steps=300", "lr=1e-3", "floor_band=[2, 50]", "seq.rollin=dagger", "augment.rotate=0"])
+    assert cfg.steps == 300 and type(cfg.steps) is int
+    assert cfg.floor_band == (2.0, 50.0) and isinstance(cfg.floor_band, tuple)
+    assert cfg.seq.rollin == "dagger" and cfg.augment.rotate == 0.0
+    assert all(type(x) is int for x in cfg.net.fc)
+
+
+def test_saved_config_round_trips_and_is_checked_too() -> None:
+    cfg = resolve("hand", "seq", "tiny", ["steps=7"])
+    raw = json.loads(json.dumps(cfg.to_dict()))  # what config.json holds
+    assert from_dict(raw, "config.json") == cfg
+    with pytest.raises(ConfigError, match="config.json: batch=-1: expected a value greater than 0"):
+        from_dict({**raw, "batch": -1}, "config.json")
+
+
+def test_defaults_are_valid() -> None:
+    assert from_dict({}, "defaults") == TrainConfig()
+    assert dataclasses.asdict(from_dict({}, "x")) == TrainConfig().to_dict()
+
+
+def test_cli_refuses_before_reading_data(tmp_path, capsys) -> None:
+    # the data folder does not exist: a config error must come first, as one line
+    code = train_main(["--object", "mouse", "--method", "para", "--preset", "tiny", f"data={tmp_path}/none", "steps=-5", "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 1 and err == "error: preset tiny: steps=-5: expected a value greater than 0"
