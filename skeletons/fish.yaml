@@ -14,6 +14,7 @@ camera:  # top-mounted light-field camera, 1024 x 1024
   distance: [0.24, 0.32]
   sensor: light_field
 cube_mm: 50
+crop: {floor_band: [3, 200]}  # mm above the tank bottom
 synth:
   crop_px: 160
   scale: [0.85, 1.15]

@@ -24,6 +24,7 @@ camera:  # NYU's Kinect v1
   distance: [0.5, 0.9]
   sensor: structured_light
 cube_mm: 300
+crop: {gate_mm: 150}  # the hand is the nearest thing: depth within 150 mm of its nearest pixel
 synth:
   crop_px: 128
   scale: [0.85, 1.15]

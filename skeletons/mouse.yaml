@@ -13,6 +13,7 @@ camera:  # PrimeSense Carmine 1.09, top-mounted over the cage
   distance: [0.55, 0.75]
   sensor: structured_light
 cube_mm: 150
+crop: {floor_band: [4, 60]}  # mm above the cage floor: the mouse's points (walls above become background)
 synth:
   crop_px: 128
   scale: [0.85, 1.15]

@@ -12,10 +12,10 @@ from typing import Any, Literal
 
 import yaml
 
-from skeletons.config import STRICT, ConfigError, PositiveFloat, PositiveInt, load
+from skeletons.config import STRICT, ConfigError, NonNegativeFloat, PositiveFloat, PositiveInt, load
 from skeletons.urdf import URDFError
 
-_KEYS = {"keypoints", "subsets", "camera", "cube_mm", "synth", "description"}
+_KEYS = {"keypoints", "subsets", "camera", "cube_mm", "crop", "synth", "description"}
 
 
 @dataclass(frozen=True)
@@ -43,6 +43,21 @@ class Camera:
 
 
 @dataclass(frozen=True)
+class Crop:
+    """Which pixels of the cube are the object: the points ``floor_band`` (lo, hi) mm above the fitted
+    floor (top views: cage floor, tank bottom), else depth within ``gate_mm`` of the nearest pixel
+    (front views; 0: half the cube)."""
+
+    __pydantic_config__ = STRICT
+    floor_band: tuple[NonNegativeFloat, PositiveFloat] | None = None
+    gate_mm: NonNegativeFloat = 0.0
+
+    def __post_init__(self) -> None:
+        if self.floor_band is not None and not self.floor_band[0] < self.floor_band[1]:
+            raise ValueError(f"crop.floor_band={list(self.floor_band)}: expected [lo, hi] mm above the floor with lo < hi")
+
+
+@dataclass(frozen=True)
 class Sidecar:
     """Parsed sidecar; None means "derive from the URDF"."""
 
@@ -50,6 +65,7 @@ class Sidecar:
     subsets: dict[str, list[str]] = field(default_factory=dict)
     camera: Camera | None = None
     cube_mm: float | None = None
+    crop: Crop | None = None
     synth: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
 
@@ -58,9 +74,9 @@ def _fail(path: Path, msg: str) -> URDFError:
     return URDFError(f"{path}: {msg}")
 
 
-def _camera(path: Path, raw: Any) -> Camera:
+def _section(cls: type, path: Path, key: str, raw: Any):
     try:
-        return load(Camera, raw, f"{path}: camera")
+        return load(cls, raw, f"{path}: {key}")
     except ConfigError as e:
         raise URDFError(str(e)) from None
 
@@ -88,7 +104,8 @@ def load_sidecar(urdf_path: Path) -> Sidecar:
     return Sidecar(
         keypoints=None if kps is None else {str(k): str(v) for k, v in kps.items()},
         subsets=subsets,
-        camera=None if "camera" not in raw else _camera(path, raw["camera"]),
+        camera=None if "camera" not in raw else _section(Camera, path, "camera", raw["camera"]),
+        crop=None if "crop" not in raw else _section(Crop, path, "crop", raw["crop"]),
         cube_mm=None if raw.get("cube_mm") is None else float(raw["cube_mm"]),
         synth=dict(raw.get("synth") or {}),
         path=path,

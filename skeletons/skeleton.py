@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -89,6 +90,20 @@ def resolve_path(name_or_path: str | os.PathLike) -> Path:
     return Path(name_or_path)
 
 
+def skeleton_name(path: Path, robot_name: str) -> str:
+    """The name of a skeleton in data/, runs/ and reports/: a built-in's own, else the URDF's robot name
+    made safe for a folder, namespaced as ``urdf-<name>`` when it would clash with a built-in."""
+    if path.resolve() in {resolve_path(b).resolve() for b in BUILTINS}:
+        return path.stem
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", robot_name or path.stem).strip("._") or path.stem
+    return f"urdf-{safe}" if safe in BUILTINS else safe
+
+
+def is_urdf_path(name_or_path: str | os.PathLike) -> bool:
+    """True for a path to a URDF file (as opposed to a built-in skeleton's name)."""
+    return str(name_or_path) not in BUILTINS
+
+
 def load(name_or_path: str | os.PathLike, package_dirs: tuple[str | os.PathLike, ...] = (),
          allow_outside: bool = False) -> Skeleton:
     """Load and check a skeleton; raises :class:`URDFError` with one line naming the file."""
@@ -106,7 +121,7 @@ def load(name_or_path: str | os.PathLike, package_dirs: tuple[str | os.PathLike,
             raise URDFError(f"{sidecar.path}: subset {sub!r} names unknown keypoints {missing}")
         subsets[sub] = tuple(names.index(m) for m in members)
     return Skeleton(
-        name=path.stem, urdf_path=path, keypoints=tuple(names), keypoint_links=tuple(kp.values()),
+        name=skeleton_name(path, parsed.robot.name), urdf_path=path, keypoints=tuple(names), keypoint_links=tuple(kp.values()),
         parents=tuple(parents), home=joints.home, subsets=subsets, dof_names=tuple(dof_names),
         limits=torch.tensor(limits, dtype=torch.float64).reshape(-1, 2), sidecar=sidecar,
         urdf=parsed, joints=joints, link_names=tree.names, links=link_model(tree),

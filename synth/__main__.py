@@ -27,6 +27,7 @@ SIZES = {
     "table": {"mouse": (30000, 1000, 1000), "fish": (30000, 1000, 1000), "hand": (30000, 1000, 1000)},
     "small": {"mouse": (4000, 500, 500), "fish": (4000, 500, 500), "hand": (4000, 500, 500)},
 }
+CUSTOM = {"full": (60000, 2000, 2000), "table": (30000, 1000, 1000), "small": (4000, 500, 500)}  # any other URDF
 FULL_FRAMES = {"full": 500, "table": 200, "small": 100}  # test_full: full frames for the detection path
 
 
@@ -83,16 +84,17 @@ def cmd_generate(argv: Sequence[str]) -> int:
 
 def cmd_all(argv: Sequence[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m synth all", description="Render train, val, test and test_full.")
-    ap.add_argument("--object", required=True, choices=sorted(SIZES["full"]))
+    ap.add_argument("--object", required=True, help="mouse, fish, hand or a path to a URDF (data/<robot name>/)")
     ap.add_argument("--size", default="full", choices=sorted(SIZES))
     ap.add_argument("--root", type=Path, default=Path("data"))
     _common(ap)
     args = ap.parse_intermixed_args(argv)
-    train, val, test = SIZES[args.size][args.object]
+    name = skeletons.load(args.object, package_dirs=tuple(args.package_dir), allow_outside=args.allow_outside).name
+    train, val, test = SIZES[args.size].get(args.object, CUSTOM[args.size])
     for split, n, extra in (("train", train, []), ("val", val, []), ("test", test, []),
                             ("test_full", FULL_FRAMES[args.size], ["full_frame=true"])):
         extra = [f"shard_size={min(1000, max(50, -(-n // 8)))}", *extra]  # from n alone: same bytes for any --workers
-        out = args.root / args.object / split
+        out = args.root / name / split
         generate(_job(args.object, split, n, out, args, extra), args.workers, None, not args.quiet)
         write_preview(out, out / "preview.png")
         print(f"{out}: {n} samples, preview {out / 'preview.png'}")
@@ -127,10 +129,11 @@ def cmd_render(argv: Sequence[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m synth render", description="Preview any URDF as labelled depth.")
     ap.add_argument("urdf")
     ap.add_argument("--n", type=_positive("--n"), default=16)
-    ap.add_argument("--out", type=Path, help="split folder (default data/render/<urdf stem>)")
+    ap.add_argument("--out", type=Path, help="split folder (default data/render/<robot name>)")
     _common(ap)
     args = ap.parse_intermixed_args(argv)
-    out = args.out or Path("data") / "render" / Path(args.urdf).stem
+    name = skeletons.load(args.urdf, package_dirs=tuple(args.package_dir), allow_outside=args.allow_outside).name
+    out = args.out or Path("data") / "render" / name
     generate(_job(args.urdf, "render", args.n, out, args, [f"shard_size={max(args.n, 1)}"]), 1, None, not args.quiet)
     write_preview(out, out / "preview.png", args.n)
     print(f"{out}: {args.n} samples, preview {out / 'preview.png'}")

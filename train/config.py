@@ -14,6 +14,7 @@ from typing import Any, Literal
 
 import yaml
 
+import skeletons
 from skeletons.config import (
     STRICT,
     Bool,
@@ -27,6 +28,7 @@ from skeletons.config import (
     merge,
     parse_overrides,
 )
+from skeletons.skeleton import is_urdf_path
 
 __all__ = ["ConfigError", "TrainConfig", "resolve", "from_dict", "load_preset", "parse_overrides"]
 
@@ -96,7 +98,9 @@ class TrainConfig:
     """Everything a run needs; ``object`` and ``method`` pick the data and the network."""
 
     __pydantic_config__ = STRICT
-    object: str = "mouse"
+    object: str = "mouse"  # the skeleton's name: data/<object>/, runs/<object>/
+    urdf: str = ""  # a custom skeleton's URDF (empty: the built-in ``object``)
+    package_dirs: tuple[str, ...] = ()  # where its package:// meshes live
     method: MethodName = "para"
     preset: str = "fast"
     data: str = "data"
@@ -140,10 +144,35 @@ def load_preset(name: str, obj: str) -> dict[str, Any]:
     return merge(raw.get("default", {}), raw.get(obj, {}))
 
 
-def resolve(obj: str, method: str, preset: str = "fast", overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
-    """Defaults <- preset (default, then object section) <- overrides; validated before anything runs."""
-    raw = merge(load_preset(preset, obj), parse_overrides(list(overrides)))
-    raw.update(object=obj, method=method, preset=preset)
+def load_skeleton(cfg: TrainConfig) -> skeletons.Skeleton:
+    """The skeleton a config trains: the built-in ``object`` or its ``urdf``."""
+    return skeletons.load(cfg.urdf or cfg.object, package_dirs=cfg.package_dirs)
+
+
+def crop_defaults(skel: skeletons.Skeleton) -> dict[str, Any]:
+    """Which pixels are the object, from the sidecar's ``crop`` section; without one, a top view keeps
+    the points up to half the cube above the floor and a front view the nearest half cube."""
+    if skel.sidecar.crop is not None:
+        return {"floor_band": skel.sidecar.crop.floor_band, "gate_mm": skel.sidecar.crop.gate_mm}
+    camera = skel.sidecar.camera
+    if camera is not None and camera.view == "top":
+        from synth.settings import settings_for
+
+        return {"floor_band": (3.0, settings_for(skel).cube_mm / 2), "gate_mm": 0.0}
+    return {"floor_band": None, "gate_mm": 0.0}
+
+
+def resolve(obj: str, method: str, preset: str = "fast", overrides: list[str] | tuple[str, ...] = (),
+            package_dirs: tuple[str, ...] = ()) -> TrainConfig:
+    """Defaults <- preset (default, then the object's tuning section) <- the skeleton's crop settings
+    <- overrides; validated before anything runs. ``obj``: a built-in name or a URDF path."""
+    skel = skeletons.load(obj, package_dirs=package_dirs)
+    raw = merge(load_preset(preset, skel.name), parse_overrides(list(overrides)))
+    if "floor_band" not in raw and "gate_mm" not in raw:
+        raw.update(crop_defaults(skel))
+    custom = is_urdf_path(obj)
+    raw.update(object=skel.name, urdf=str(Path(obj).resolve()) if custom else "", package_dirs=tuple(map(str, package_dirs)),
+               method=method, preset=preset)
     return load(TrainConfig, raw, f"preset {preset}")
 
 

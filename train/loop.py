@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 import skeletons
 from skeletons.skeleton import resolve_path
-from train.config import TrainConfig
+from train.config import TrainConfig, load_skeleton
 from train.data import Prepared, augment, prepare
 from train.methods import build, method
 from train.models import keypoint_loss, mean_error_mm
@@ -97,7 +97,8 @@ def write_meta(folder: Path, cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm
     folder.mkdir(parents=True, exist_ok=True)
     save_json(folder / CONFIG, cfg.to_dict())
     builtin = skel.name in skeletons.BUILTINS and skel.urdf_path == resolve_path(skel.name)
-    save_json(folder / META, {"urdf": skel.name if builtin else str(skel.urdf_path), "skeleton_sha256": skel.sha256(),
+    save_json(folder / META, {"urdf": skel.name if builtin else str(skel.urdf_path.resolve()), "skeleton_sha256": skel.sha256(),
+                              "package_dirs": [str(Path(d).resolve()) for d in cfg.package_dirs],
                               "cube_mm": cube_mm, "keypoints": list(skel.keypoints), "parents": list(skel.parents),
                               "subsets": {k: list(v) for k, v in skel.subsets.items()}})
 
@@ -115,7 +116,7 @@ def train(cfg: TrainConfig, stop_after: int | None = None, progress: bool = True
     """Train (or resume) the run of ``cfg``; stop early after ``stop_after`` steps (checkpointed)."""
     rank = init_distributed()
     torch.set_num_threads(max(1, cfg.threads // rank.world))
-    skel = skeletons.load(cfg.object)
+    skel = load_skeleton(cfg)
     train_set, val_set = data if data is not None else load_data(cfg, skel)
     folder = run_dir(cfg)
     torch.manual_seed(cfg.seed)

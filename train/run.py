@@ -17,6 +17,7 @@ from safetensors.torch import load_file, save_file
 from torch import nn
 
 import skeletons
+from skeletons.skeleton import is_urdf_path
 from train.config import TrainConfig, from_dict
 
 WEIGHTS, CONFIG, STATE, METRICS, META = "weights.safetensors", "config.json", "state.pt", "metrics.json", "meta.json"
@@ -84,7 +85,38 @@ def load_config(folder: Path) -> TrainConfig:
     return from_dict(json.loads(path.read_text()), str(path))
 
 
-def load_model(folder: Path) -> tuple[TrainConfig, skeletons.Skeleton, nn.Module, float]:
+def _candidates(urdf: str, dirs: list[Path]) -> list[Path]:
+    """Where a run's URDF may be now: its recorded path, then files of the same name under ``dirs``."""
+    recorded = Path(urdf)
+    found = [recorded] if recorded.is_file() else []
+    for d in dirs:
+        found += sorted(p for p in Path(d).rglob(recorded.name) if p.is_file() and p not in found)
+    return found
+
+
+def find_skeleton(meta: dict[str, Any], meta_path: Path, package_dirs: tuple[str, ...] = ()) -> skeletons.Skeleton:
+    """The skeleton a run was trained on, by checksum: at its recorded path, or (a run moved to
+    another machine) under ``package_dirs``; a changed URDF is refused."""
+    if not is_urdf_path(meta["urdf"]):
+        skel = skeletons.load(meta["urdf"])
+        if skel.sha256() != meta["skeleton_sha256"]:
+            raise RunError(f"{meta_path}: trained on another version of the built-in {meta['urdf']}; train it again")
+        return skel
+    dirs = [Path(d) for d in (*package_dirs, *meta.get("package_dirs", []))]
+    changed = None
+    for path in _candidates(meta["urdf"], dirs):
+        skel = skeletons.load(path, package_dirs=tuple(dirs))
+        if skel.sha256() == meta["skeleton_sha256"]:
+            return skel
+        changed = path
+    if changed is not None:
+        raise RunError(f"{meta_path}: {changed} differs from the URDF the run was trained on "
+                       f"(sha256 {meta['skeleton_sha256'][:12]}...); train again or pass the original with --package-dir")
+    raise RunError(f"{meta_path}: URDF {meta['urdf']} not found; pass --package-dir with a folder that holds "
+                   f"{Path(meta['urdf']).name} (and its packages)")
+
+
+def load_model(folder: Path, package_dirs: tuple[str, ...] = ()) -> tuple[TrainConfig, skeletons.Skeleton, nn.Module, float]:
     """(config, skeleton, network with its weights, cube mm) of a finished or checkpointed run."""
     from train.methods import build
 
@@ -94,10 +126,8 @@ def load_model(folder: Path) -> tuple[TrainConfig, skeletons.Skeleton, nn.Module
     if not meta_path.is_file():
         raise RunError(f"{meta_path}: missing; the run never started training")
     meta = json.loads(meta_path.read_text())
-    skel = skeletons.load(meta["urdf"])
-    if skel.sha256() != meta["skeleton_sha256"]:
-        raise RunError(f"{meta_path}: trained on another version of {meta['urdf']}")
-    model = build(cfg, skel, meta["cube_mm"])
+    skel, cube = find_skeleton(meta, meta_path, package_dirs), float(meta["cube_mm"])
+    model = build(cfg, skel, cube)
     load_weights(model, folder)
     model.eval()
-    return cfg, skel, model, float(meta["cube_mm"])
+    return cfg, skel, model, cube

@@ -19,9 +19,8 @@ import torch
 from safetensors.torch import load_file, save_file
 from tqdm import tqdm
 
-import skeletons
 from skeletons.lie import exp
-from train.config import TrainConfig
+from train.config import TrainConfig, load_skeleton
 from train.data import Prepared
 from train.loop import batch_indices, evaluate, load_data, optimizer, per_keypoint_mm, step_generator, train, write_meta
 from train.models import Para, Seq, keypoint_loss, mean_error_mm
@@ -151,7 +150,7 @@ def cached_initial_states(model: Seq, data: Prepared, folder: Path) -> torch.Ten
 def train_seq(cfg: TrainConfig, progress: bool = True, data: tuple[Prepared, Prepared] | None = None) -> dict[str, Any]:
     """Train para if needed, then seq's stages; records the roll-in ablation in metrics.json."""
     torch.set_num_threads(cfg.threads)
-    skel = skeletons.load(cfg.object)
+    skel = load_skeleton(cfg)
     train_set, val_set = data if data is not None else load_data(cfg, skel)
     para_dir = find_or_train_para(cfg, (train_set, val_set), progress)
     folder = run_dir(cfg)

@@ -14,11 +14,7 @@ default:
     patch: 0.5
     steps: 2500  # per stage; 1000 gave mouse seq/para 0.92, 2500 0.90 (val, 30k train)
     ablation_steps: 200
-mouse:
-  floor_band: [4, 60]
 fish:
-  floor_band: [3, 200]
   seq: {steps: 2000, patch: 0.4}
 hand:
-  gate_mm: 150
   seq: {steps: 2000}

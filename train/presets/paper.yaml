@@ -6,7 +6,6 @@ default:
   eval_every: 2000
 mouse:  # Table 2 at 80 x 80 (no pooling); seq: Table 3 at 40 x 40
   input_px: 80
-  floor_band: [4, 60]
   net:
     layers: [{out: 32, k: 7, stride: 2}, {out: 128, k: 7, stride: 1}]
     fc: [2048, 128]
@@ -17,7 +16,6 @@ mouse:  # Table 2 at 80 x 80 (no pooling); seq: Table 3 at 40 x 40
     net: {layers: [{out: 16, k: 3, stride: 1}], fc: [1024, 128]}
 fish:  # AlexNet at 224 x 224; seq: Table 4 at 100 x 100
   input_px: 224
-  floor_band: [3, 200]
   net: {alexnet: true, fc: [4096, 4096]}
   seq:
     input_px: 100
@@ -28,7 +26,6 @@ fish:  # AlexNet at 224 x 224; seq: Table 4 at 100 x 100
       fc: [2048, 128]
 hand:  # Table 4 at 128 x 128; seq: Table 4 at 100 x 100
   input_px: 128
-  gate_mm: 150
   net:
     layers: [{out: 128, k: 7, pool: 4}, {out: 128, k: 7, pool: 4}, {out: 128, k: 7, pool: 4}]
     fc: [2048, 128]

@@ -13,9 +13,3 @@ default:
     input_px: 16
     steps: 20
     ablation_steps: 10
-mouse:
-  floor_band: [4, 60]
-hand:
-  gate_mm: 150
-fish:
-  floor_band: [3, 200]
