@@ -1,4 +1,4 @@
-"""python -m skeletons show NAME|PATH | check PATH | author [--out DIR]"""
+"""python -m skeletons show NAME|PATH | check PATH | sidecar PATH [--out YAML] | author [--out DIR]"""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from skeletons.authoring import write_all
+from skeletons.derive import default_camera, default_cube_mm, sidecar_yaml
 from skeletons.skeleton import BUILTIN_DIR, Skeleton, load
 from skeletons.urdf import URDFError
 
@@ -46,6 +47,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.add_argument("urdf", help="built-in name (mouse, fish, hand) or path to a URDF")
         p.add_argument("--package-dir", action="append", default=[], help="folder holding package:// packages")
         p.add_argument("--allow-outside", action="store_true", help="accept meshes outside the URDF's folder")
+    p = sub.add_parser("sidecar", help="write a starting sidecar YAML (what the URDF gets by default) to edit")
+    p.add_argument("urdf")
+    p.add_argument("--out", type=Path, help="default: <urdf stem>.yaml beside the URDF")
+    p.add_argument("--force", action="store_true", help="overwrite an existing sidecar")
+    p.add_argument("--package-dir", action="append", default=[], help="folder holding package:// packages")
+    p.add_argument("--allow-outside", action="store_true", help="accept meshes outside the URDF's folder")
     p = sub.add_parser("author", help="rewrite the built-in URDFs and mesh from skeletons/authoring.py")
     p.add_argument("--out", type=Path, default=BUILTIN_DIR)
     args = ap.parse_args(argv)
@@ -60,10 +67,38 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     if args.cmd == "show":
         print(describe(skel))
+    elif args.cmd == "check":
+        print(check_report(skel))
     else:
-        print(f"ok: {skel.urdf_path}: {skel.num_keypoints} keypoints, {len(skel.dof_names)} degrees of freedom, "
-              f"{len(skel.urdf.mesh_files)} mesh files")
+        out = args.out or skel.urdf_path.with_suffix(".yaml")
+        if out.exists() and not args.force:
+            print(f"error: {out}: exists; pass --force to overwrite it", file=sys.stderr)
+            return 1
+        out.write_text(sidecar_yaml(skel))
+        print(out)
     return 0
+
+
+def check_report(s: Skeleton) -> str:
+    """What the URDF gives (keypoints, degrees of freedom, camera, cube, crop), each marked as the
+    sidecar's or derived, and what a sidecar would change."""
+    side = s.sidecar
+    cam = side.camera or default_camera(s)
+    src = lambda given: "sidecar" if given else "derived"  # noqa: E731
+    lines = [f"ok: {s.urdf_path}: robot {s.name!r}, {len(s.urdf.mesh_files)} mesh files"
+             + (f", sidecar {side.path}" if side.path else ", no sidecar"),
+             f"  keypoints ({src(side.keypoints)}): {s.num_keypoints}: {', '.join(s.keypoints)}",
+             f"  degrees of freedom: {len(s.dof_names)}: {', '.join(s.dof_names)}",
+             f"  camera ({src(side.camera)}): {cam.width}x{cam.height}, fx {cam.fx:.1f}, view {cam.view}, "
+             f"{cam.distance[0]:.2f}-{cam.distance[1]:.2f} m away",
+             f"  cube ({src(side.cube_mm)}): {side.cube_mm or default_cube_mm(s):.0f} mm",
+             f"  crop ({src(side.crop)}): " + (f"floor band {list(side.crop.floor_band)} mm" if side.crop and side.crop.floor_band
+                                             else f"depth gate {side.crop.gate_mm if side.crop else 0:.0f} mm (0: half the cube)")]
+    if side.path is None:
+        lines.append(f"  a sidecar {s.urdf_path.with_suffix('.yaml').name} could name the keypoints (which links), subsets, "
+                     "the camera (top or front view, intrinsics, distance), the cube, the crop and generator settings; "
+                     f"python -m skeletons sidecar {s.urdf_path} writes one to edit")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
