@@ -10,6 +10,7 @@ t is paper Eq. 8 over keypoint t and its descendants, the keypoints its action m
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -148,7 +149,12 @@ def cached_initial_states(model: Seq, data: Prepared, folder: Path) -> torch.Ten
 
 
 def train_seq(cfg: TrainConfig, progress: bool = True, data: tuple[Prepared, Prepared] | None = None) -> dict[str, Any]:
-    """Train para if needed, then seq's stages; records the roll-in ablation in metrics.json."""
+    """Train para if needed, then seq's stages; records the roll-in ablation in metrics.json.
+    Stages train on one process: under torchrun every rank would train every stage into one folder."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1:
+        raise RunError(f"seq: its stages train on one process, not under torchrun (WORLD_SIZE={world}); train para with "
+                       "torchrun, then run python -m train --method seq without it (it reuses the para run)")
     torch.set_num_threads(cfg.threads)
     skel = load_skeleton(cfg)
     train_set, val_set = data if data is not None else load_data(cfg, skel)

@@ -69,3 +69,9 @@ def test_cli_refuses_before_reading_data(tmp_path, capsys) -> None:
     code = train_main(["--object", "mouse", "--method", "para", "--preset", "tiny", f"data={tmp_path}/none", "steps=-5", "--quiet"])
     err = capsys.readouterr().err.strip()
     assert code == 1 and err == "error: preset tiny: steps=-5: expected a value greater than 0"
+
+
+def test_seq_refuses_torchrun_before_reading_data(monkeypatch, tmp_path, capsys) -> None:
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    code = train_main(["--object", "mouse", "--method", "seq", "--preset", "tiny", f"data={tmp_path}/none", "--quiet"])
+    assert code == 1 and "not under torchrun (WORLD_SIZE=2)" in capsys.readouterr().err
