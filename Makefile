@@ -13,8 +13,12 @@ SIZE   ?= full
 WORKERS ?= 2
 N      ?= 16
 URDF   ?=
+PACKAGE_DIR ?=
+# The skeleton of synth/train/eval/track/demo: a built-in OBJECT, or any URDF (data/, runs/ and reports/ use its robot name).
+SKEL   := $(if $(URDF),$(URDF),$(OBJECT))
+PKG    := $(if $(PACKAGE_DIR),--package-dir $(PACKAGE_DIR))
 
-.PHONY: setup test lint synth train eval render demo paper-table bench bench-fk bench-synth bench-train bench-infer clean
+.PHONY: setup test lint synth train eval track render demo paper-table bench bench-fk bench-synth bench-train bench-infer clean
 
 setup: $(STAMP)
 
@@ -34,19 +38,19 @@ lint: $(STAMP)
 bench: bench-fk bench-synth bench-train bench-infer
 
 train: $(STAMP)
-	$(PY) -m train --object $(OBJECT) --method $(METHOD) --preset $(PRESET)
+	$(PY) -m train --object $(SKEL) $(PKG) --method $(METHOD) --preset $(PRESET)
 
 eval: $(STAMP)
-	$(PY) -m infer eval --object $(OBJECT) --preset $(PRESET)
+	$(PY) -m infer eval --object $(SKEL) $(PKG) --preset $(PRESET)
 
-# The main job: a small mouse data set, baseline, para and seq (fast preset), the report.
+# The main job: a small data set (mouse, or URDF=...), baseline, para and seq (fast preset), the report, ONNX.
 demo: $(STAMP)
-	$(PY) -m synth all --object mouse --size small --workers $(WORKERS)
-	$(PY) -m train --object mouse --method baseline --preset fast
-	$(PY) -m train --object mouse --method para --preset fast
-	$(PY) -m train --object mouse --method seq --preset fast
-	$(PY) -m infer eval --object mouse --preset fast
-	@echo "report: reports/mouse/report.md"
+	$(PY) -m synth all --object $(SKEL) $(PKG) --size small --workers $(WORKERS)
+	$(PY) -m train --object $(SKEL) $(PKG) --method baseline --preset fast
+	$(PY) -m train --object $(SKEL) $(PKG) --method para --preset fast
+	$(PY) -m train --object $(SKEL) $(PKG) --method seq --preset fast
+	$(PY) -m infer eval --object $(SKEL) $(PKG) --preset fast
+	$(PY) -m infer export --object $(SKEL) $(PKG) --method seq --preset fast
 
 # The paper's protocol on the synthetic benchmark: data, five methods per object, eval, RESULTS.md.
 # CPU default: fast preset and the "table" sizes (about an hour on 2 cores); PRESET=paper uses the paper's sizes.
@@ -62,11 +66,28 @@ bench-infer: $(STAMP)
 	$(PY) -m bench.infer
 
 synth: $(STAMP)
-	$(PY) -m synth all --object $(OBJECT) --size $(SIZE) --workers $(WORKERS)
+	$(PY) -m synth all --object $(SKEL) $(PKG) --size $(SIZE) --workers $(WORKERS)
 
 render: $(STAMP)
 	@test -n "$(URDF)" || { echo "usage: make render URDF=path/to/robot.urdf [N=16]"; exit 2; }
-	$(PY) -m synth render $(URDF) --n $(N)
+	$(PY) -m synth render $(URDF) $(PKG) --n $(N)
+
+# Pose through a short rendered recording (the object leaves for a while), written as .npy and as a
+# RealSense-layout .bag (its own intrinsics): reports/<name>/track/{npy,bag}/recording.{h5,csv,mp4} + recording_summary.png.
+# RUN defaults to runs/<name>/para-fast, trained first (synth small + train) when it is missing.
+RUN    ?=
+TRACK_FRAMES ?= 120
+track: $(STAMP)
+	@name=$$($(PY) -c "import sys, skeletons; print(skeletons.load(sys.argv[1], package_dirs=tuple(sys.argv[2:])).name)" $(SKEL) $(PACKAGE_DIR)) || exit 1; \
+	run=$(if $(RUN),$(RUN),runs/$$name/para-fast); out=reports/$$name/track; \
+	if [ ! -f $$run/meta.json ]; then \
+	  test -z "$(RUN)" || { echo "RUN=$(RUN): no trained run there"; exit 2; }; \
+	  $(PY) -m synth all --object $(SKEL) $(PKG) --size small --workers $(WORKERS) && \
+	  $(PY) -m train --object $(SKEL) $(PKG) --method para --preset fast || exit 1; fi; \
+	$(PY) -m infer.readers.synthetic $$out/input --object $(SKEL) $(PKG) --frames $(TRACK_FRAMES) \
+	  --absent $$(( $(TRACK_FRAMES) / 2 )),$$(( $(TRACK_FRAMES) * 2 / 3 )) --formats npy,bag && \
+	$(PY) -m infer track $$out/input/recording.npy --run $$run --intrinsics $$(cat $$out/input/intrinsics.txt) --out $$out/npy && \
+	$(PY) -m infer track $$out/input/recording.bag --run $$run --out $$out/bag && ls -l $$out/npy $$out/bag
 
 bench-fk: $(STAMP)
 	$(PY) -m bench.fk

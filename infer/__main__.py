@@ -1,4 +1,5 @@
-"""python -m infer eval --object mouse [--preset fast] | predict FRAME --run RUN [--fx --fy --cx --cy] | export RUN --onnx OUT"""
+"""python -m infer eval --object mouse [--preset fast] | predict FRAME --run RUN [--fx --fy --cx --cy] | export RUN --onnx OUT
+| track RECORDING --run RUN [--camera NAME | --intrinsics fx,fy,cx,cy] [--out DIR]"""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
+import skeletons
 
 
 def load_frame(path: Path) -> np.ndarray:
@@ -28,7 +31,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m infer", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
     e = sub.add_parser("eval", help="evaluate every trained method of an object; write reports/<object>/")
-    e.add_argument("--object", required=True)
+    e.add_argument("--object", required=True, help="mouse, fish, hand or the URDF a custom skeleton was trained from")
+    e.add_argument("--package-dir", action="append", default=[], help="folder holding the URDF's package:// packages")
     e.add_argument("--preset", default="fast")
     e.add_argument("--runs", type=Path, default=Path("runs"))
     e.add_argument("--data", type=Path, default=Path("data"))
@@ -41,28 +45,83 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.add_argument(f"--{k}", type=float)
     p.add_argument("--overlay", type=Path)
     x = sub.add_parser("export", help="ONNX export with the FK layer inside, checked with onnxruntime")
-    x.add_argument("run", type=Path)
-    x.add_argument("--onnx", type=Path, required=True)
+    x.add_argument("run", type=Path, nargs="?", help="run folder (or name it by --object, --method, --preset)")
+    x.add_argument("--object", help="mouse, fish, hand or a URDF: the run runs/<name>/<method>-<preset>")
+    x.add_argument("--package-dir", action="append", default=[], help="folder holding the URDF's package:// packages")
+    x.add_argument("--method", default="seq")
+    x.add_argument("--preset", default="fast")
+    x.add_argument("--runs", type=Path, default=Path("runs"))
+    x.add_argument("--onnx", type=Path, help="output file (default reports/<name>/<method>.onnx)")
+    _track_parser(sub)
     args = ap.parse_args(argv)
     try:
         if args.cmd == "eval":
             from infer.evaluate import evaluate
 
-            res = evaluate(args.object, args.runs, args.data, args.out, args.preset, args.limit)
+            name = skeletons.load(args.object, package_dirs=tuple(args.package_dir)).name
+            res = evaluate(name, args.runs, args.data, args.out, args.preset, args.limit)
             for m, r in res["methods"].items():
                 mean = r["sets"][res["table_set"]]["mean_mm"]
-                print(f"{args.object} {m:9s} mean {mean:6.2f} mm ({res['table_set']})  network FPS b1 {r['fps_batch1']:7.0f}  "
+                print(f"{name} {m:9s} mean {mean:6.2f} mm ({res['table_set']})  network FPS b1 {r['fps_batch1']:7.0f}  "
                       f"b64 {r['fps_batch64']:7.0f}")
-            print(args.out / args.object / "report.md")
+            print(args.out / name / "report.md")
         elif args.cmd == "predict":
             return _predict(args)
+        elif args.cmd == "track":
+            return _track(args)
         else:
             from infer.export import export_onnx
 
-            print(json.dumps(export_onnx(args.run, args.onnx), indent=1))
+            print(json.dumps(export_onnx(*_export_paths(args)), indent=1))
     except (ValueError, FileNotFoundError, RuntimeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
+    return 0
+
+
+def _export_paths(args: argparse.Namespace) -> tuple[Path, Path]:
+    """(run folder, ONNX file) of ``infer export``: given, or named by object, method and preset."""
+    from train.run import run_folder
+
+    if args.run is None and args.object is None:
+        raise ValueError("export: name the run folder, or --object (with --method, --preset)")
+    name = None if args.object is None else skeletons.load(args.object, package_dirs=tuple(args.package_dir)).name
+    run = args.run or run_folder(args.runs, name, args.method, args.preset)
+    onnx = args.onnx or Path("reports") / (name or run.parent.name) / f"{run.name}.onnx"
+    onnx.parent.mkdir(parents=True, exist_ok=True)
+    return run, onnx
+
+
+def _track_parser(sub) -> None:
+    t = sub.add_parser("track", help="pose through a whole recording: session HDF5 + CSV, overlay MP4, summary plot")
+    t.add_argument("recording", type=Path, help="folder of 16-bit PNG/TIFF frames, .npy/.npz, .dat, .mkv/.avi (FFV1) or .bag")
+    t.add_argument("--run", type=Path, required=True)
+    cam = t.add_mutually_exclusive_group()
+    cam.add_argument("--camera", help="a camera preset by name (synth.cameras), e.g. kinect2, primesense, realsense-d435")
+    cam.add_argument("--intrinsics", help="fx,fy,cx,cy in pixels")
+    t.add_argument("--size", help="WxH of raw .dat frames, e.g. 512x424")
+    t.add_argument("--out", type=Path, default=Path("sessions"))
+    t.add_argument("--no-smooth", action="store_true", help="keypoints = the raw track (no Savitzky-Golay, no One-Euro)")
+    t.add_argument("--resume", action="store_true", help="continue a killed run after its last complete chunk")
+    t.add_argument("--chunk", type=int, default=128, help="frames per batch and per written chunk")
+    t.add_argument("--video-frames", type=int, default=1800, help="frames in the overlay MP4 (0: none, -1: all)")
+    t.add_argument("--no-background", action="store_true", help="detect on every frame (slow): for an object that stays put")
+
+
+def _track(args: argparse.Namespace) -> int:
+    from infer.track import TrackSettings, track_files
+
+    frames = None if args.video_frames < 0 else args.video_frames
+    res = track_files(args.recording, args.run, args.out, args.camera, args.intrinsics, args.size, not args.no_smooth,
+                      args.resume, frames, TrackSettings(chunk=args.chunk, background=not args.no_background))
+    n, sec = res["frames"], res["seconds"]
+    busy = sum(v for k, v in sec.items() if k != "video")
+    print(f"{n} frames in {busy:.1f} s = {n / max(busy, 1e-9):.0f} frames/s (decode, detect, crop, network, write; "
+          f"overlay video apart: {sec.get('video', 0):.1f} s)", file=sys.stderr)
+    print(", ".join(f"{k} {1000 * v / max(n, 1):.2f} ms/frame" for k, v in sec.items()), file=sys.stderr)
+    for key in ("h5", "csv", "mp4", "png"):
+        if res.get(key):
+            print(res[key])
     return 0
 
 

@@ -1,0 +1,124 @@
+"""The tracker on a rendered recording with ground truth: through the object's absence, resume after
+a kill, two formats, bad inputs, and the command line's four outputs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import av
+import numpy as np
+import pytest
+
+from infer.__main__ import main
+from infer.estimator import PoseEstimator
+from infer.readers import open_recording
+from infer.readers.synthetic import SyntheticRecording, render_sequence, write_formats
+from infer.session import read_session
+from infer.track import TrackSettings, track, track_files
+from train.config import resolve
+from train.loop import train
+
+ABSENT = (12, 20)
+N = 32
+SMALL_CAMERA = ["camera.width=320", "camera.height=240", "camera.fx=285.15", "camera.fy=285.15", "camera.cx=160", "camera.cy=120"]
+
+
+@pytest.fixture(scope="module")
+def run(tiny_data: Path, tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("runs")
+    train(resolve("mouse", "para", "tiny", [f"data={tiny_data}", f"runs={root}", "steps=150", "eval_every=150"]), progress=False)
+    return root / "mouse" / "para-tiny"
+
+
+@pytest.fixture(scope="module")
+def seq(tmp_path_factory) -> tuple[SyntheticRecording, Path]:
+    """32 frames at 320 x 240 (the tiny model's headings), the mouse out of view for frames 12-19."""
+    rec = render_sequence("mouse", N, seed=3, absent=ABSENT, overrides=["placement.yaw=90", *SMALL_CAMERA])
+    folder = tmp_path_factory.mktemp("seq")
+    write_formats(rec, folder, ["npy", "png", "ffv1"])
+    return rec, folder
+
+
+def _track(seq, run: Path, out: Path, path: str = "recording.npy", **kw) -> dict:
+    rec, folder = seq
+    return track(open_recording(folder / path), PoseEstimator.load(run), rec.intrinsics, out, "s",
+                 kw.pop("settings", TrackSettings(chunk=8)), progress=False, **kw)
+
+
+def test_tracks_through_the_absence(seq, run: Path, tmp_path: Path) -> None:
+    rec, _ = seq
+    data, attrs = read_session(_track(seq, run, tmp_path)["h5"])
+    np.testing.assert_array_equal(data["found"], rec.present)  # lost exactly while out of view, found again after
+    assert (data["confidence"][~rec.present] == 0).all() and (data["confidence"][rec.present] >= 0.5).all()
+    err = np.linalg.norm(data["keypoints_raw"] - rec.keypoints, axis=-1).mean(-1)[rec.present]
+    est = PoseEstimator.load(run)
+    per_frame = [est.estimate(f, rec.intrinsics) for f in rec.frames[rec.present]]
+    pf_err = [np.linalg.norm(e.keypoints - g, axis=-1).mean() for e, g in zip(per_frame, rec.keypoints[rec.present], strict=True)]
+    assert all(e.found for e in per_frame)
+    assert err.mean() < 40 and err.mean() < np.mean(pf_err) + 1.5, (err.mean(), np.mean(pf_err))  # mm (tiny model); found 100%
+    assert np.isnan(data["keypoints"][~rec.present]).all() and data["twists"].shape == (N, 5, 6)
+    smooth_err = np.linalg.norm(data["keypoints"] - rec.keypoints, axis=-1).mean(-1)[rec.present]
+    assert smooth_err.mean() < err.mean() + 0.5  # smoothing does not cost accuracy
+    assert list(attrs["keypoint_names"]) == list(est.skel.keypoints)
+
+
+def test_resume_after_kill_gives_the_same_file(seq, run: Path, tmp_path: Path) -> None:
+    whole = _track(seq, run, tmp_path / "whole")["h5"]
+    killed = _track(seq, run, tmp_path / "killed", stop_after_chunks=2)
+    assert killed["h5"] is None and not (tmp_path / "killed" / "s.h5").exists()
+    assert len(list((tmp_path / "killed" / "s.partial").glob("chunk_*.npz"))) == 2
+    resumed = _track(seq, run, tmp_path / "killed", resume=True)
+    assert resumed["frames"] == N - 16  # only the frames after the last whole chunk
+    a, b = read_session(whole)[0], read_session(resumed["h5"])[0]
+    assert a.keys() == b.keys()
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert whole.read_bytes() == resumed["h5"].read_bytes()
+    assert (tmp_path / "whole" / "s.csv").read_bytes() == (tmp_path / "killed" / "s.csv").read_bytes()
+
+
+def test_formats_give_the_same_session(seq, run: Path, tmp_path: Path) -> None:
+    a = read_session(_track(seq, run, tmp_path / "npy")["h5"])[0]
+    for path in ("png", "recording.mkv"):
+        b = read_session(_track(seq, run, tmp_path / path, path=path)["h5"])[0]
+        for key in ("found", "keypoints_raw", "confidence"):
+            np.testing.assert_array_equal(a[key], b[key], err_msg=f"{path} {key}")
+
+
+def test_bad_input_leaves_nothing_complete(seq, run: Path, tmp_path: Path, capsys) -> None:
+    _, folder = seq
+    data = (folder / "recording.mkv").read_bytes()
+    cut = tmp_path / "cut.mkv"
+    cut.write_bytes(data[: len(data) // 2])
+    out = tmp_path / "out"
+    assert main(["track", str(cut), "--run", str(run), "--intrinsics", "285.15,285.15,160,120", "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("error: ") and str(cut) in err and "cut short" in err
+    assert not list(out.glob("*.h5")) and not list(out.glob("*.csv")) and not list(out.glob("*.mp4"))
+    assert main(["track", str(folder / "recording.npy"), "--run", str(run), "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "no intrinsics" in err and "--camera" in err
+    assert not list(out.glob("*.h5"))
+
+
+def test_command_line_writes_the_four_outputs(seq, run: Path, tmp_path: Path) -> None:
+    rec, folder = seq
+    code = main(["track", str(folder / "png"), "--run", str(run), "--intrinsics", "285.15,285.15,160,120", "--out", str(tmp_path),
+                 "--chunk", "16"])
+    assert code == 0
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["png.csv", "png.h5", "png.mp4", "png_summary.png"]
+    with av.open(str(tmp_path / "png.mp4")) as c:
+        frames = [f.to_ndarray(format="bgr24") for f in c.decode(video=0)]
+    assert len(frames) == N and frames[0].shape == (240, 320, 3)
+    data, attrs = read_session(tmp_path / "png.h5")
+    np.testing.assert_allclose(data["timestamp"], rec.timestamps, atol=1e-6)  # from the folder's timestamps.txt
+    np.testing.assert_allclose(attrs["intrinsics"], [285.15, 285.15, 160, 120, 320, 240])
+
+
+def test_track_files_uses_the_camera_preset(seq, run: Path, tmp_path: Path) -> None:
+    """A named camera whose resolution is not the recording's is a clear error, before any output."""
+    _, folder = seq
+    with pytest.raises(ValueError, match="primesense is 640x480 but .* has 320x240 frames"):
+        track_files(folder / "recording.npy", run, tmp_path, camera="primesense", progress=False)
+    assert not list(tmp_path.iterdir())
