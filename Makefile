@@ -18,7 +18,7 @@ PACKAGE_DIR ?=
 SKEL   := $(if $(URDF),$(URDF),$(OBJECT))
 PKG    := $(if $(PACKAGE_DIR),--package-dir $(PACKAGE_DIR))
 
-.PHONY: setup test lint synth train eval track render demo paper-table bench bench-fk bench-synth bench-train bench-infer clean
+.PHONY: setup test lint synth train eval track render demo paper-table bench bench-fk bench-synth bench-train bench-infer bench-fullframe clean
 
 setup: $(STAMP)
 
@@ -97,3 +97,9 @@ clean:
 
 bench-synth: $(STAMP)
 	$(PY) -m bench.synth
+
+# Full frames and recordings (issue figures): data with arenas, para + seq per object, detection, tracking,
+# the "Full frames and tracking" section of RESULTS.md (about an hour on 2 cores; FULLFRAME_ARGS=--resume reuses steps).
+FULLFRAME_ARGS ?=
+bench-fullframe: $(STAMP)
+	$(PY) -m bench.fullframe --workers $(WORKERS) $(FULLFRAME_ARGS)

@@ -116,7 +116,7 @@ def object_section(obj: str, res: dict[str, Any], seq_metrics: dict[str, Any] | 
         if meth not in m:
             continue
         r, ff = m[meth], m[meth].get("full_frames") or {}
-        full = "-" if ff.get("mean_mm_found") is None else f"{ff['mean_mm_found']:.2f} ({ff['found']}/{ff['frames']})"
+        full = "-" if ff.get("mean_mm_found") is None else f"{ff['mean_mm_found']:.2f} ({ff['found']}/{ff['frames_with_object']})"
         pipe = ff.get("pipeline_fps_batch1")
         paper = PAPER[obj].get(METHODS[meth].paper or "")
         lines.append(f"| {METHODS[meth].label} | {_f(r['mean_mm'])} | {_f(r['median_mm'])} | {full} | {r['fps_batch1']:.0f} | "

@@ -1,23 +1,28 @@
 """PoseEstimator: a full depth frame in mm -> keypoints (T, 3) in mm in the camera frame.
 
-Detection (depth gating or floor removal, largest blob, centre of mass), then the same cube crop
-and normalisation as training (:mod:`train.preprocess`), then the trained network.
+Detection (:mod:`infer.detect`: the floor and the object on it, or the nearest layer; with a
+background, what moved), then the same cube crop and normalisation as training
+(:mod:`train.preprocess`), the trained network, a re-centred second pass, and a confidence
+(:mod:`infer.confidence`).
 """
 
 from __future__ import annotations
 
 import warnings
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 
+from infer.centre_detector import CentreDetector
+from infer.confidence import confidence
+from infer.detect import Detection, Grid, Plane, Target, detect, floor_plane, make_grid
 from synth.camera import Intrinsics
 from train.data import floor_of
-from train.preprocess import denormalize_joints, fit_plane, object_crop, refine_center
+from train.preprocess import denormalize_joints, object_crop, refine_center
 from train.run import load_model
 
 MAX_GRAPHS = 8  # traced input shapes kept per estimator; other shapes run eagerly
@@ -26,20 +31,53 @@ MAX_GRAPHS = 8  # traced input shapes kept per estimator; other shapes run eager
 # forearm (median 40 mm off): test_full mean, para, 100 frames, 0 -> 1 pass: hand 49.4 -> 21.8 mm,
 # fish 3.28 -> 3.24, mouse 10.69 -> 10.89.
 RECENTRE = 1
-DEPTH_RANGE_MM = (150.0, 4000.0)
+DETECTOR_RUN = "detector-fast"  # a learned centre detector's run folder, beside the pose run (runs/<object>/)
+
+
+def find_detector(run: Path, detector: str | Path | None) -> Path | None:
+    """The learned detector run to use: ``detector`` itself (a run folder), None or "geometric" for
+    the geometric detector (:mod:`infer.detect`), "auto" for :data:`DETECTOR_RUN` beside the pose run
+    when it exists (else geometric)."""
+    if detector is None or detector == "geometric":
+        return None
+    if detector == "auto":
+        beside = Path(run).parent / DETECTOR_RUN
+        return beside if (beside / "config.json").is_file() else None
+    if not (Path(detector) / "config.json").is_file():
+        raise ValueError(f"detector {detector}: not a detector run folder (no config.json); expected None, "
+                         f"'geometric', 'auto' or a folder written by python -m train.detector")
+    return Path(detector)
 
 
 @dataclass(frozen=True)
 class Estimate:
-    """keypoints (T, 3) mm in the camera frame, or None with ``reason`` when no object was found."""
+    """keypoints (T, 3) mm in the camera frame, or None with ``reason`` when no object was found;
+    ``confidence`` in [0, 1]: how well the posed skeleton explains the depth there (0 when not found)."""
 
     keypoints: np.ndarray | None
     center: np.ndarray | None = None
     reason: str = ""
+    confidence: float = 0.0
 
     @property
     def found(self) -> bool:
         return self.keypoints is not None
+
+
+def _facing(pts: np.ndarray, normal: np.ndarray, where: np.ndarray, max_deg: float = 60.0) -> np.ndarray:
+    """The old detector's face-up test on points (h, w, 3), kept for tests/infer/test_infer.py's
+    test_facing_matches_the_cross_product_of_the_surface_tangents; detection now uses
+    :func:`infer.detect.facing` (from depth alone, tested in tests/infer/test_detect.py)."""
+    h, w = where.shape
+    v, u = np.nonzero(where)
+    u0, u1, v0, v1 = np.maximum(u - 1, 0), np.minimum(u + 1, w - 1), np.maximum(v - 1, 0), np.minimum(v + 1, h - 1)
+    a = (pts[v, u1] - pts[v, u0]) / (u1 - u0)[:, None]
+    b = (pts[v1, u] - pts[v0, u]) / (v1 - v0)[:, None]
+    n = np.cross(a, b)
+    cos = np.abs(n @ normal) / np.maximum(np.linalg.norm(n, axis=-1), 1e-9)
+    out = np.zeros_like(where)
+    out[v, u] = cos > np.cos(np.radians(max_deg))
+    return out
 
 
 def as_intrinsics(intrinsics: Intrinsics | dict | Sequence[float] | None, shape: tuple[int, int]) -> Intrinsics:
@@ -74,6 +112,8 @@ def check_depth(depth: np.ndarray) -> np.ndarray:
     if depth.dtype not in (np.uint16, np.float32, np.float64, np.int32, np.uint32):
         raise ValueError(f"depth: expected uint16 or float millimetres, got dtype {depth.dtype}")
     d = depth.astype(np.float32)
+    if depth.dtype == np.uint16:
+        return d  # finite and >= 0 by type
     bad = ~np.isfinite(d)
     if bad.any():
         raise ValueError(f"depth: {int(bad.sum())} pixels are NaN or inf; mark missing depth with 0")
@@ -82,68 +122,44 @@ def check_depth(depth: np.ndarray) -> np.ndarray:
     return d
 
 
-def _largest_blob(mask: np.ndarray) -> np.ndarray:
-    """The largest 8-connected component of ``mask``."""
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
-    if n <= 1:
-        return mask
-    return labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-
-
-def _facing(pts: np.ndarray, normal: np.ndarray, where: np.ndarray, max_deg: float = 60.0) -> np.ndarray:
-    """The pixels of ``where`` whose surface is within ``max_deg`` of parallel to the plane of
-    ``normal`` (an animal's back, not a wall's face); tangents as np.gradient's, at those pixels only
-    (np.gradient and np.cross over a whole 1024^2 frame took 90 of its 160 ms)."""
-    h, w = where.shape
-    v, u = np.nonzero(where)
-    u0, u1, v0, v1 = np.maximum(u - 1, 0), np.minimum(u + 1, w - 1), np.maximum(v - 1, 0), np.minimum(v + 1, h - 1)
-    a = (pts[v, u1] - pts[v, u0]) / (u1 - u0)[:, None]
-    b = (pts[v1, u] - pts[v0, u]) / (v1 - v0)[:, None]
-    n = np.cross(a, b)
-    cos = np.abs(n @ normal) / np.maximum(np.linalg.norm(n, axis=-1), 1e-9)
-    out = np.zeros_like(where)
-    out[v, u] = cos > np.cos(np.radians(max_deg))
-    return out
-
-
-def detect(depth_mm: np.ndarray, k: Intrinsics, cube_mm: float, gate_mm: float, floor: tuple[float, float] | None,
-           depth_range: tuple[float, float] = DEPTH_RANGE_MM) -> np.ndarray | None:
-    """Object centre (3,) mm in a full frame, or None: the largest blob of the nearest depth layer
-    (``gate_mm`` deep), or of the points ``floor`` mm above the dominant plane whose surface
-    faces up (not a wall's face); then centre of mass."""
-    valid = (depth_mm > depth_range[0]) & (depth_mm < depth_range[1])
-    if valid.sum() < 20:
-        return None
-    v, u = np.mgrid[0 : depth_mm.shape[0], 0 : depth_mm.shape[1]]
-    z = depth_mm
-    pts = np.stack([(u - k.cx) * z / k.fx, (v - k.cy) * z / k.fy, z], -1)
-    if floor is None:
-        near = np.percentile(z[valid], 1)
-        mask = valid & (z <= near + (gate_mm if gate_mm > 0 else cube_mm / 2))
-    else:
-        flat = pts[valid]
-        n, d = fit_plane(flat[:: max(1, len(flat) // 3000)], np.random.default_rng(0), iters=64)
-        height = pts @ n - d
-        mask = _facing(pts, n, valid & (height > floor[0]) & (height < floor[1]))
-    mask = _largest_blob(mask)
-    if mask.sum() < 10:
-        return None
-    return refine_center(depth_mm, k, pts[mask].mean(0), cube_mm, gate_mm, floor)
+def training_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """The plane that training's crops fit (``train.preprocess._dominant_plane``: RANSAC, 32 tries
+    on at most ~800 of ``points`` (N, 3) mm, seed 0, 4 mm), with the same arithmetic per try but
+    without its per-try Python overhead (~4x faster): the same plane, so the same crop pixels."""
+    p = points[:: max(1, len(points) // 800)]
+    idx = np.random.default_rng(0).integers(0, len(p), (32, 3))
+    a = p[idx[:, 0]]
+    normals = np.cross(p[idx[:, 1]] - a, p[idx[:, 2]] - a)  # (32, 3), as np.cross of each pair
+    norms = np.sqrt([n.dot(n) for n in normals])  # np.linalg.norm of a vector, without its overhead
+    ok = norms >= 1e-9
+    if not ok.any():
+        return np.array([0, 0, -1.0]), 0.0
+    n = normals[ok] / norms[ok, None] * np.where(normals[ok, 2] > 0, -1.0, 1.0)[:, None]
+    d = np.array([ni.dot(x) for ni, x in zip(n, a[ok], strict=True)])
+    counts = (np.abs(p @ n.T - d) < 4.0).sum(0)
+    best = int(np.argmax(counts))  # the first of the best, as the loop's strict >
+    return n[best], float(d[best])
 
 
 class PoseEstimator:
     """Load a run (para, seq with its para, or any other method) and estimate poses."""
 
-    def __init__(self, run: Path, cfg, skel, model: torch.nn.Module, cube_mm: float, recentre: int = RECENTRE):
+    def __init__(self, run: Path, cfg, skel, model: torch.nn.Module, cube_mm: float, recentre: int = RECENTRE,
+                 detector: Path | None = None):
         self.run, self.cfg, self.skel, self.model, self.cube_mm = run, cfg, skel, model.eval(), cube_mm
         self.floor, self.recentre = floor_of(cfg), recentre
+        self.target = Target.of(skel, cube_mm, cfg.gate_mm)
+        self.centre = None if detector is None else CentreDetector.load(detector, self.target)
         self.graphs: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
+        self._background: tuple[weakref.ref, Intrinsics, Grid, Plane | None] | None = None
 
     @classmethod
-    def load(cls, run_dir: str | Path, recentre: int = RECENTRE) -> PoseEstimator:
-        """``recentre``: passes that re-centre the cube on the estimate (see :meth:`estimate_batch`)."""
+    def load(cls, run_dir: str | Path, recentre: int = RECENTRE, detector: str | Path | None = "geometric") -> PoseEstimator:
+        """``recentre``: passes that re-centre the cube on the estimate (see :meth:`estimate_batch`);
+        ``detector``: which finds the object (:func:`find_detector`: "geometric", "auto" or a
+        learned detector's run folder)."""
         cfg, skel, model, cube = load_model(Path(run_dir))
-        return cls(Path(run_dir), cfg, skel, model, cube, recentre)
+        return cls(Path(run_dir), cfg, skel, model, cube, recentre, find_detector(Path(run_dir), detector))
 
     @torch.no_grad()
     def predict_crops(self, images: torch.Tensor, centers: torch.Tensor) -> np.ndarray:
@@ -168,46 +184,93 @@ class PoseEstimator:
                 self.graphs[key] = torch.jit.freeze(torch.jit.trace(self.model, (images, centers), check_trace=False))
         return self.graphs[key]
 
-    def prepare(self, depth: np.ndarray, intrinsics) -> tuple[np.ndarray, np.ndarray] | Estimate:
-        """(network input (R, R), centre) of a frame, or an Estimate saying why there is none."""
+    def background_model(self, background: np.ndarray, k: Intrinsics, shape: tuple[int, int]) -> tuple[Grid, Plane | None]:
+        """The background's detection grid and floor plane (top view), made once per background array."""
+        cached = self._background
+        if cached is not None and cached[0]() is background and cached[1] == k:
+            return cached[2], cached[3]
+        if not isinstance(background, np.ndarray) or background.shape != shape:
+            got = background.shape if isinstance(background, np.ndarray) else type(background).__name__
+            raise ValueError(f"background: expected an (H, W) array like the frame's {shape}, got {got}")
+        g = make_grid(check_depth(background), k, make_grid(np.zeros(shape, np.float32), k).stride)
+        plane = floor_plane(g, np.random.default_rng(0)) if self.target.view == "top" else None
+        self._background = (weakref.ref(background), k, g, plane)
+        return g, plane
+
+    def detect(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
+        """Detection on a checked frame (float32 mm), with the background's grid and plane if any
+        (the learned detector's, :mod:`infer.centre_detector`, when the estimator has one)."""
+        if self.centre is not None:
+            return self.centre.detect(d, k, background)
+        if background is None:
+            return detect(d, k, self.target)
+        g, plane = self.background_model(background, k, d.shape)
+        return detect(d, k, self.target, g, plane)
+
+    def crop_at(self, d: np.ndarray, k: Intrinsics, guess: np.ndarray, plane: Plane | None = None,
+                iters: int = 2) -> tuple[np.ndarray, np.ndarray]:
+        """(network input, centre) of the cube at ``guess`` (3,) mm refined as training's crops are
+        (the same pixels); ``plane`` and fewer ``iters``: a faster first pass, the floor fitted once."""
+        refined = refine_center(d, k, guess, self.cube_mm, self.cfg.gate_mm, self.floor, iters, fit=training_plane)
+        c = guess if refined is None else refined
+        return object_crop(d, k, c, self.cube_mm, self.cfg.input_px, self.floor, fit=training_plane, plane=plane), c
+
+    def prepare(self, depth: np.ndarray, intrinsics, background: np.ndarray | None = None,
+                at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, Detection, np.ndarray, Intrinsics] | Estimate:
+        """(network input (R, R), centre, detection, checked frame, intrinsics) of a frame, or an
+        Estimate saying why there is none; ``at`` (3,) mm: crop there instead of detecting."""
         d = check_depth(depth)
         k = as_intrinsics(intrinsics, d.shape)
         if not (d > 0).any():
             return Estimate(None, reason="all-zero frame: no depth at all")
-        center = detect(d, k, self.cube_mm, self.cfg.gate_mm, self.floor)
-        if center is None:
-            return Estimate(None, reason=f"no object within {DEPTH_RANGE_MM[0]:.0f}-{DEPTH_RANGE_MM[1]:.0f} mm")
-        return object_crop(d, k, center, self.cube_mm, self.cfg.input_px, self.floor), center
+        if at is not None:
+            plane = floor_plane(make_grid(d, k), np.random.default_rng(0)) if self.target.view == "top" else None
+            det = Detection(np.asarray(at, np.float64), plane=plane)
+        else:
+            det = self.detect(d, k, background)
+        if not det.found:
+            return Estimate(None, reason=det.reason)
+        return (*self.crop_at(d, k, det.center, det.plane, iters=1), det, d, k)
 
     def crop_around(self, depth: np.ndarray, intrinsics, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(network input, centre) of the cube around an estimate's keypoint centroid, refined as
         training's crops are around the true centroid."""
         d = check_depth(depth)
-        k = as_intrinsics(intrinsics, d.shape)
-        guess = keypoints.mean(0).astype(np.float64)
-        refined = refine_center(d, k, guess, self.cube_mm, self.cfg.gate_mm, self.floor)
-        c = guess if refined is None else refined
-        return object_crop(d, k, c, self.cube_mm, self.cfg.input_px, self.floor), c
+        return self.crop_at(d, as_intrinsics(intrinsics, d.shape), keypoints.mean(0).astype(np.float64))
 
-    def estimate(self, depth: np.ndarray, intrinsics) -> Estimate:
-        """One full frame (H, W) in mm (uint16 or float) -> Estimate."""
-        return self.estimate_batch([depth], [intrinsics])[0]
+    def estimate(self, depth: np.ndarray, intrinsics, background: np.ndarray | None = None,
+                 at: np.ndarray | None = None) -> Estimate:
+        """One full frame (H, W) in mm (uint16 or float) -> Estimate; ``background``: (H, W) mm of
+        the same camera without the object (:func:`infer.detect.build_background`), or None;
+        ``at``: a centre (3,) mm to crop around instead of detecting."""
+        return self.estimate_batch([depth], [intrinsics], background, None if at is None else [at])[0]
 
-    def estimate_batch(self, depths: Sequence[np.ndarray], intrinsics: Sequence) -> list[Estimate]:
+    def estimate_batch(self, depths: Sequence[np.ndarray], intrinsics: Sequence,
+                       background: np.ndarray | Sequence[np.ndarray | None] | None = None,
+                       at: Sequence[np.ndarray | None] | None = None) -> list[Estimate]:
         """Many frames at once: detection per frame, one network pass for all found objects, then
-        ``recentre`` passes, each cropping again around the last estimate's keypoint centroid."""
-        if len(depths) != len(intrinsics):
-            raise ValueError(f"estimate_batch: {len(depths)} frames but {len(intrinsics)} intrinsics")
-        prepared = [self.prepare(d, k) for d, k in zip(depths, intrinsics, strict=True)]
+        ``recentre`` passes, each cropping again around the last estimate's keypoint centroid, then
+        a confidence per estimate. ``background``: one (H, W) for every frame, or one per frame;
+        ``at``: per frame a centre (3,) mm to crop around instead of detecting, or None."""
+        n = len(depths)
+        bgs = list(background) if isinstance(background, (list, tuple)) else [background] * n
+        ats = [None] * n if at is None else list(at)
+        for what, got in (("intrinsics", len(intrinsics)), ("backgrounds", len(bgs)), ("centres", len(ats))):
+            if got != n:
+                raise ValueError(f"estimate_batch: {n} frames but {got} {what}")
+        prepared = [self.prepare(*args) for args in zip(depths, intrinsics, bgs, ats, strict=True)]
         found = [i for i, p in enumerate(prepared) if not isinstance(p, Estimate)]
         out: list[Estimate] = [p if isinstance(p, Estimate) else Estimate(None) for p in prepared]
         if not found:
             return out
-        crops = [prepared[i] for i in found]
-        kps = self.predict_batch(crops)
+        frames = {i: prepared[i][3:] for i in found}
+        crops = [prepared[i][:2] for i in found]
+        kps, first = self.predict_batch(crops), None
         for _ in range(self.recentre):
-            crops = [self.crop_around(depths[i], intrinsics[i], kp) for i, kp in zip(found, kps, strict=True)]
-            kps = self.predict_batch(crops)
+            crops = [self.crop_at(*frames[i], kp.mean(0).astype(np.float64)) for i, kp in zip(found, kps, strict=True)]
+            kps, first = self.predict_batch(crops), kps
         for j, i in enumerate(found):
-            out[i] = Estimate(kps[j].astype(np.float32), crops[j][1])
+            plane = prepared[i][2].plane
+            conf = confidence(*frames[i], kps[j], None if first is None else first[j], self.skel.parents, self.target, plane)
+            out[i] = Estimate(kps[j].astype(np.float32), crops[j][1], confidence=conf.value)
         return out

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -12,9 +11,8 @@ import numpy as np
 import torch
 
 from infer.estimator import PoseEstimator
+from infer.fullframe_eval import evaluate_full_frames
 from infer.timing import calls_per_second
-from synth.camera import Intrinsics
-from synth.shards import Split
 from train.data import Prepared
 
 
@@ -55,31 +53,14 @@ def network_fps(est: PoseEstimator, data: Prepared, batch: int, repeats: int = 2
     return batch * calls_per_second(lambda: est.predict_crops(images, centers), repeats)
 
 
-def split_intrinsics(split: Split) -> Intrinsics:
-    cam = split.manifest["settings"]["camera"]
-    return Intrinsics(cam["fx"], cam["fy"], cam["cx"], cam["cy"], cam["width"], cam["height"])
-
-
 def full_frames(est: PoseEstimator, folder: Path, keypoints: list[int], limit: int = 200) -> dict[str, Any]:
-    """Through detection on the full frames of a test_full split: the found rate beside the mean over
-    found frames (never one without the other), and the whole pipeline's frames/s at batch 1."""
-    if not (folder / "manifest.json").is_file():
+    """Through detection on the full frames of a test_full split (:func:`infer.fullframe_eval.evaluate_full_frames`,
+    no background): the found rate beside the mean over found frames, false positives on empty frames,
+    the whole pipeline's frames/s at batch 1."""
+    if not (Path(folder) / "manifest.json").is_file():
         return {}
-    split = Split(folder)
-    k = split_intrinsics(split)
-    n = min(limit, len(split))
-    errs, missed, t0 = [], 0, time.perf_counter()
-    for i in range(n):
-        s = split[i]
-        e = est.estimate(s["full"], k)
-        if not e.found:
-            missed += 1
-            continue
-        errs.append(float(np.linalg.norm(e.keypoints[keypoints] - s["keypoints"][keypoints], axis=-1).mean()))
-    seconds = time.perf_counter() - t0
-    return {"frames": n, "found": n - missed, "missed": missed, "found_rate": (n - missed) / max(n, 1),
-            "mean_mm_found": float(np.mean(errs)) if errs else None, "median_mm_found": float(np.median(errs)) if errs else None,
-            "pipeline_fps_batch1": n / seconds}
+    res = evaluate_full_frames(est, folder, modes=("none",), limit=limit, keypoints=keypoints)
+    return {k: v for k, v in res["none"].items() if k != "per_frame"}
 
 
 def seq_resets(run: Path) -> list[int] | None:

@@ -11,7 +11,8 @@ from train.methods import METHODS, NAMES
 def _full(ff: dict[str, Any]) -> str:
     if not ff or ff.get("mean_mm_found") is None:
         return "-"
-    return f"{ff['mean_mm_found']:.1f} ({100 * ff['found_rate']:.1f}% found)"
+    empty = f", {ff['false_positives']}/{ff['frames_without_object']} empty frames reported" if ff.get("frames_without_object") else ""
+    return f"{ff['mean_mm_found']:.1f} ({100 * ff['found_rate']:.1f}% found{empty})"
 
 
 def table(results: dict[str, Any], subset: str) -> list[str]:

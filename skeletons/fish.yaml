@@ -23,7 +23,8 @@ synth:
   min_fill: 0.002
   pose: {sigma: 0.45, rho: 0.85, uniform: 0.1}
   placement: {yaw: 360, tilt: 20}
-  background: {kind: tank, floor_gap: [0.01, 0.08], walls: 0.3, wall_distance: [0.02, 0.1]}
+  background: {kind: arena, floor_gap: [0.01, 0.08]}
+  arena: {kinds: [tank, round_tank]}
   noise:
     model: light_field
     axial: [0.0004, 0.0, 0.0]

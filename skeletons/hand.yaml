@@ -32,5 +32,6 @@ synth:
   visible_tol_mm: 30
   pose: {sigma: 0.55, rho: 0.7, uniform: 0.15}
   placement: {roll: 140, turn: 50, flip: 0.3}
-  background: {kind: arm, clutter: 4}
+  background: {kind: arena}
+  arena: {kinds: [desk, room]}
   noise: {model: structured_light}

@@ -20,5 +20,6 @@ synth:
   bone_jitter: 0.06
   visible_tol_mm: 25
   placement: {yaw: 360, tilt: 12}
-  background: {kind: cage, floor_gap: [0.0, 0.003], walls: 0.5, wall_distance: [0.03, 0.1]}
+  background: {kind: arena, floor_gap: [0.0, 0.003]}
+  arena: {kinds: [open_square, open_round, plus_maze, y_maze, home_cage, operant]}
   noise: {model: structured_light}

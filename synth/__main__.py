@@ -1,8 +1,8 @@
 """Labelled synthetic depth data from URDF skeletons.
 
   python -m synth --object mouse --split train --n 1000 --out data/mouse/train [--workers 2] [key=value ...]
-  python -m synth all --object mouse [--size small]       every split of one object into data/<object>/
-  python -m synth preview DIR [--n 16] [--out PNG]        PNG grid with the projected skeleton
+  python -m synth all --object mouse [--size small]       every split (and sequences) of one object into data/<object>/
+  python -m synth preview DIR [--n 16] [--out PNG] [--full]  PNG grid with the projected skeleton (--full: the frames)
   python -m synth verify DIR                               check every shard against the manifest
   python -m synth render URDF [--n 16]                     any URDF: a small data set and a preview grid
 """
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import skeletons
 from synth.generate import Job, generate
-from synth.preview import write_preview
+from synth.preview import empty_samples, write_full_preview, write_preview
 from synth.settings import settings_for
 from synth.shards import DataError, verify
 
@@ -29,6 +29,8 @@ SIZES = {
 }
 CUSTOM = {"full": (60000, 2000, 2000), "table": (30000, 1000, 1000), "small": (4000, 500, 500)}  # any other URDF
 FULL_FRAMES = {"full": 500, "table": 200, "small": 100}  # test_full: full frames for the detection path
+FULL_MIX = ["frames.absent=0.1", "frames.partial=0.1", "frames.touching=0.2"]  # test_full's labelled fractions
+SEQUENCES = {"full": (16, 48), "table": (8, 48), "small": (4, 32)}  # sequences: (count, frames each)
 
 
 def _shards(text: str) -> tuple[int, int]:
@@ -91,12 +93,16 @@ def cmd_all(argv: Sequence[str]) -> int:
     args = ap.parse_intermixed_args(argv)
     name = skeletons.load(args.object, package_dirs=tuple(args.package_dir), allow_outside=args.allow_outside).name
     train, val, test = SIZES[args.size].get(args.object, CUSTOM[args.size])
+    count, frames = SEQUENCES[args.size]
     for split, n, extra in (("train", train, []), ("val", val, []), ("test", test, []),
-                            ("test_full", FULL_FRAMES[args.size], ["full_frame=true"])):
+                            ("test_full", FULL_FRAMES[args.size], ["full_frame=true", *FULL_MIX]),
+                            ("sequences", count * frames, [f"sequence.frames={frames}", f"shard_size={frames}"])):
         extra = [f"shard_size={min(1000, max(50, -(-n // 8)))}", *extra]  # from n alone: same bytes for any --workers
         out = args.root / name / split
         generate(_job(args.object, split, n, out, args, extra), args.workers, None, not args.quiet)
         write_preview(out, out / "preview.png")
+        if split in ("test_full", "sequences"):
+            write_full_preview(out, out / "preview_full.png")
         print(f"{out}: {n} samples, preview {out / 'preview.png'}")
     return 0
 
@@ -106,9 +112,13 @@ def cmd_preview(argv: Sequence[str]) -> int:
     ap.add_argument("folder", type=Path)
     ap.add_argument("--n", type=int, default=16)
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--full", action="store_true", help="full frames with the arena (full_frame or sequence splits)")
     args = ap.parse_intermixed_args(argv)
-    out = args.out or args.folder / "preview.png"
-    write_preview(args.folder, out, args.n)
+    out = args.out or args.folder / ("preview_full.png" if args.full else "preview.png")
+    if args.full:
+        write_full_preview(args.folder, out, args.n)
+    else:
+        write_preview(args.folder, out, args.n)
     print(out)
     return 0
 
@@ -137,6 +147,11 @@ def cmd_render(argv: Sequence[str]) -> int:
     generate(_job(args.urdf, "render", args.n, out, args, [f"shard_size={max(args.n, 1)}"]), 1, None, not args.quiet)
     write_preview(out, out / "preview.png", args.n)
     print(f"{out}: {args.n} samples, preview {out / 'preview.png'}")
+    empty = empty_samples(out)
+    if empty:
+        print(f"warning: {out}: {empty} of {args.n} samples hold almost no object (under 1% of the crop has "
+              "depth on it): it lies beyond the sensor's range or is too small; set camera.distance, noise.range "
+              "or cube_mm", file=sys.stderr)
     return 0
 
 

@@ -68,16 +68,72 @@ def sample_target(rng: np.random.Generator, k: Intrinsics, distance: tuple[float
     return np.array([(u - k.cx) * z / k.fx, (v - k.cy) * z / k.fy, z])
 
 
-def sample_draw(rng: np.random.Generator, skel: Skeleton, s: SynthSettings, k: Intrinsics) -> Draw:
-    """One candidate: pose, shape and placement, in that order of random draws."""
+def sample_shape(rng: np.random.Generator, skel: Skeleton, s: SynthSettings) -> tuple[np.ndarray, float, np.ndarray]:
+    """Joint values (D,), global scale and bone factors (T,), in that order of random draws."""
     q = sample_q(rng, skel, s.pose)
     scale = rng.uniform(*s.scale)
     bones = np.clip(1 + s.bone_jitter * rng.standard_normal(skel.num_keypoints), 0.7, 1.3)
+    return q, float(scale), bones
+
+
+def sample_draw(rng: np.random.Generator, skel: Skeleton, s: SynthSettings, k: Intrinsics) -> Draw:
+    """One candidate: pose, shape and placement, in that order of random draws."""
+    q, scale, bones = sample_shape(rng, skel, s)
     rotation = sample_rotation(rng, s.camera.view, s.placement)
     z_near = s.camera.distance[0]
     margin = 0.5 * s.crop_margin * k.fx * s.cube_mm / 1000 / z_near
     target = sample_target(rng, k, s.camera.distance, margin)
     return Draw(q, float(scale), bones, rotation, target)
+
+
+def rotvec(v: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation of angle |v| about v (Rodrigues); cheaper than scipy for one matrix."""
+    angle = math.sqrt(float(v @ v))
+    if angle < 1e-12:
+        return np.eye(3)
+    x, y, z = v / angle
+    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
+
+
+def align(up: np.ndarray) -> np.ndarray:
+    """(3, 3): the smallest rotation taking +z to the unit vector ``up``."""
+    axis = np.array([-up[1], up[0], 0.0])  # z x up
+    s = math.hypot(up[0], up[1])
+    if s < 1e-9:
+        return np.eye(3) if up[2] > 0 else np.diag([1.0, -1.0, -1.0])
+    return rotvec(axis / s * math.atan2(s, float(up[2])))
+
+
+def on_floor_rotation(rng: np.random.Generator, p: Placement, normal: np.ndarray, heading: float,
+                      rear_deg: float = 0.0) -> np.ndarray:
+    """Arena-from-object rotation (3, 3) of an object standing on a floor with upward ``normal``:
+    forward (+x) along ``heading``, dorsal (+z) up, leaning up to ``p.tilt`` degrees, and rearing
+    (nose up about its own y axis) by ``rear_deg``."""
+    tilt_axis = rng.uniform(0, 2 * math.pi)
+    tilt = math.radians(p.tilt) * math.sqrt(rng.random())
+    lean = rotvec(tilt * np.array([math.cos(tilt_axis), math.sin(tilt_axis), 0.0]))
+    rear = rotvec(np.array([0.0, -math.radians(rear_deg), 0.0]))
+    return align(normal) @ rotvec(np.array([0.0, 0.0, heading])) @ lean @ rear
+
+
+def snap_along(vertices: np.ndarray, point: np.ndarray, normal: np.ndarray, gap: float) -> np.ndarray:
+    """The shift (3,) along ``normal`` that leaves the vertices (N, 3) at least ``gap`` above the
+    plane through ``point`` with that normal, the nearest one exactly ``gap`` (a floor, a wall face)."""
+    return (gap - float(((vertices - point) @ normal).min())) * normal
+
+
+def pan_to_edge(rng: np.random.Generator, k: Intrinsics, point: np.ndarray, spread_px: float) -> np.ndarray:
+    """A shift (3,) parallel to the image plane that moves the camera-frame ``point`` to within
+    ``spread_px`` of a random frame edge (either side of it): the object is partly out of view."""
+    u, v = k.fx * point[0] / point[2] + k.cx, k.fy * point[1] / point[2] + k.cy
+    edge = int(rng.integers(4))
+    at = rng.uniform(-0.5, 0.5) * spread_px
+    if edge < 2:
+        du, dv = ((at - u) if edge == 0 else (k.width - 1 - at - u)), 0.0
+    else:
+        du, dv = 0.0, ((at - v) if edge == 2 else (k.height - 1 - at - v))
+    return np.array([du * point[2] / k.fx, dv * point[2] / k.fy, 0.0])
 
 
 def link_offset_scale(skel: Skeleton, scale: np.ndarray, bones: np.ndarray) -> np.ndarray:

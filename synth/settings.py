@@ -23,10 +23,18 @@ from skeletons.config import (
     merge,
     parse_overrides,
 )
+from skeletons.derive import default_camera, default_cube_mm
 from skeletons.sidecar import Camera
+from synth.cameras import CAMERAS
 
-NoiseModel = Literal["structured_light", "light_field", "none"]
-BackgroundKind = Literal["none", "cage", "tank", "arm"]
+NoiseModel = Literal["structured_light", "light_field", "tof", "active_stereo", "none"]
+BackgroundKind = Literal["none", "cage", "tank", "arm", "arena"]
+# Arenas as labs build them (synth/arenas.py): mouse, fish tanks, hand scenes.
+ArenaKind = Literal["open_square", "open_round", "plus_maze", "y_maze", "home_cage", "operant",
+                    "tank", "round_tank", "desk", "room"]
+# A camera preset of synth/cameras.py, the sidecar's own camera, or "auto" (the sidecar's, plus the
+# Kinect v2 and RealSense presets unless the sidecar's sensor is a light-field camera).
+CameraName = Literal[("sidecar", "auto", *CAMERAS)]
 
 
 def _check_range(name: str, pair: tuple[float, float], strict: bool = True) -> None:
@@ -80,6 +88,17 @@ class Noise:
     range: tuple[PositiveFloat, PositiveFloat] = (0.35, 4.0)  # metres
     blur_px: NonNegativeFloat = 0.0
     step: NonNegativeFloat = 0.0  # metres, uniform depth quantisation (light field)
+    # time of flight (Kinect v2): flying pixels at depth edges, multipath in concave corners, dark dropout
+    tof_axial: tuple[NonNegativeFloat, NonNegativeFloat] = (0.0008, 0.0012)  # sigma_z = a + b z, metres
+    flying: Fraction = 0.6  # fraction of depth-edge pixels that mix foreground and background depth
+    flying_jump: PositiveFloat = 0.02  # metres: a step this large between neighbours is a depth edge
+    multipath: NonNegativeFloat = 0.15  # gain on the local depth excess in concave corners
+    dark: Fraction = 0.01  # fraction of surface too dark to return (smooth patches)
+    # active stereo (RealSense D4xx): disparity noise, edge fattening, occlusion holes, left band
+    stereo_baseline: PositiveFloat = 0.05  # metres
+    subpixel: NonNegativeFloat = 0.08  # disparity noise, pixels rms: sigma_z = z^2 subpixel / (f b)
+    fatten_px: NonNegativeFloat = 2.0  # nearer surfaces spread this far over farther ones at edges
+    left_band: Bool = True  # no depth where the right imager does not overlap (f b / z pixels)
 
     def __post_init__(self) -> None:
         _check_range("noise.range", self.range)
@@ -107,6 +126,135 @@ class Background:
 
 
 @dataclass(frozen=True)
+class Rodent:
+    """Mouse arenas, metres and degrees. The floor lies ``floor_distance`` from the camera along its
+    optical axis, tilted up to ``tilt_deg`` from straight down; wall tops are nearer than the floor."""
+
+    __pydantic_config__ = STRICT
+    floor_distance: tuple[PositiveFloat, PositiveFloat] = (0.5, 1.0)
+    tilt_deg: NonNegativeFloat = 8.0
+    wall_height: tuple[PositiveFloat, PositiveFloat] = (0.10, 0.40)
+    wall_thickness: tuple[PositiveFloat, PositiveFloat] = (0.005, 0.02)
+    open_size: tuple[PositiveFloat, PositiveFloat] = (0.30, 0.60)  # open field side, bucket diameter
+    arm_length: tuple[PositiveFloat, PositiveFloat] = (0.25, 0.40)  # mazes
+    arm_width: tuple[PositiveFloat, PositiveFloat] = (0.05, 0.08)
+    elevation: tuple[PositiveFloat, PositiveFloat] = (0.4, 0.8)  # raised mazes above the lab floor
+    open_arms: Fraction = 0.5  # probability that a plus maze has two open arms (elevated plus maze)
+    cage_length: tuple[PositiveFloat, PositiveFloat] = (0.25, 0.36)  # home cage, width 0.55-0.7 of it
+    chamber_size: tuple[PositiveFloat, PositiveFloat] = (0.20, 0.32)  # operant chamber
+    bowl: Fraction = 0.15  # probability of a bowl-shaped floor (open fields)
+    bowl_depth: tuple[PositiveFloat, PositiveFloat] = (0.01, 0.04)
+    slope: Fraction = 0.15  # probability of a sloped floor
+    slope_deg: tuple[NonNegativeFloat, NonNegativeFloat] = (1.0, 6.0)
+    clutter: tuple[NonNegativeInt, NonNegativeInt] = (2, 8)  # tables, boxes, equipment outside the arena
+    cables: tuple[NonNegativeInt, NonNegativeInt] = (0, 3)
+    rear: Fraction = 0.1  # probability of a rearing mouse (single frames)
+    rear_deg: tuple[NonNegativeFloat, NonNegativeFloat] = (25.0, 60.0)
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            if isinstance(getattr(self, f.name), tuple):
+                _check_range(f"arena.rodent.{f.name}", getattr(self, f.name), strict=False)
+
+
+@dataclass(frozen=True)
+class Tank:
+    """Fish tanks seen from above, metres: the bottom ``bottom_distance`` from the camera, glass walls,
+    a rim, water up to ``water_level`` x the wall height; with probability ``water`` the sensor loses
+    ``water_dropout`` of the water surface (no return, as real depth over water does)."""
+
+    __pydantic_config__ = STRICT
+    bottom_distance: tuple[PositiveFloat, PositiveFloat] = (0.28, 0.38)
+    tilt_deg: NonNegativeFloat = 4.0
+    size: tuple[PositiveFloat, PositiveFloat] = (0.08, 0.22)
+    wall_height: tuple[PositiveFloat, PositiveFloat] = (0.05, 0.12)
+    wall_thickness: tuple[PositiveFloat, PositiveFloat] = (0.003, 0.01)
+    water_level: tuple[Fraction, Fraction] = (0.6, 0.95)
+    water: Fraction = 0.3
+    water_dropout: tuple[Fraction, Fraction] = (0.01, 0.1)
+    rim: Fraction = 0.7
+    clutter: tuple[NonNegativeInt, NonNegativeInt] = (0, 4)
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            if isinstance(getattr(self, f.name), tuple):
+                _check_range(f"arena.tank.{f.name}", getattr(self, f.name), strict=False)
+
+
+@dataclass(frozen=True)
+class HandScene:
+    """Around a front-view hand, metres: the forearm (``background.arm_*``), the body behind it, a
+    table below it (``desk``) or a room's far wall (``room``), held and nearby objects."""
+
+    __pydantic_config__ = STRICT
+    table_drop: tuple[NonNegativeFloat, NonNegativeFloat] = (0.03, 0.30)  # palm to table top
+    camera_pitch_deg: tuple[Float, Float] = (0.0, 35.0)  # the camera looks down at the desk
+    body: Fraction = 0.85
+    body_distance: tuple[PositiveFloat, PositiveFloat] = (0.20, 0.50)  # behind the hand
+    held: Fraction = 0.25  # probability of an object in the hand
+    objects: tuple[NonNegativeInt, NonNegativeInt] = (0, 5)
+    wall_distance: tuple[PositiveFloat, PositiveFloat] = (1.2, 3.5)  # room: the far wall
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            if isinstance(getattr(self, f.name), tuple):
+                _check_range(f"arena.hand.{f.name}", getattr(self, f.name), strict=False)
+
+
+@dataclass(frozen=True)
+class Arena:
+    """``background.kind=arena``: each sample's arena is drawn from ``kinds`` (list fewer to hold a
+    kind out of a split, e.g. train without mazes and test on them), with each family's settings."""
+
+    __pydantic_config__ = STRICT
+    kinds: tuple[ArenaKind, ...] = ("open_square", "open_round", "plus_maze", "y_maze", "home_cage", "operant")
+    rodent: Rodent = field(default_factory=Rodent)
+    tank: Tank = field(default_factory=Tank)
+    hand: HandScene = field(default_factory=HandScene)
+    reuse: PositiveInt = 8  # consecutive samples that share one drawn arena (each with its own camera pose)
+
+    def __post_init__(self) -> None:
+        if not self.kinds:
+            raise ValueError("arena.kinds=[]: expected at least one arena kind")
+
+
+@dataclass(frozen=True)
+class Frames:
+    """Full frames as labs record them: the camera (per sample for crops, per shard for full frames
+    and sequences, whose frames stack into one array), and known fractions of frames without the
+    object, partly out of view, or touching a wall (labelled ``present`` and ``status``)."""
+
+    __pydantic_config__ = STRICT
+    cameras: tuple[CameraName, ...] = ("auto",)
+    absent: Fraction = 0.0
+    partial: Fraction = 0.0
+    touching: Fraction = 0.2
+
+    def __post_init__(self) -> None:
+        if not self.cameras:
+            raise ValueError("frames.cameras=[]: expected at least one camera name")
+        if self.absent + self.partial + self.touching > 1:
+            raise ValueError(f"frames.absent + partial + touching = {self.absent + self.partial + self.touching}: "
+                             "expected at most 1")
+
+
+@dataclass(frozen=True)
+class Sequences:
+    """``frames > 0``: the split holds sequences of that many full frames with smooth motion (same
+    arena and camera within a sequence; a sequence never spans shards); with probability ``absent``
+    a sequence has a stretch without the object."""
+
+    __pydantic_config__ = STRICT
+    frames: NonNegativeInt = 0
+    fps: PositiveFloat = 30.0
+    absent: Fraction = 0.3
+    speed: tuple[NonNegativeFloat, NonNegativeFloat] = (0.3, 2.5)  # body lengths per second, when moving
+
+    def __post_init__(self) -> None:
+        _check_range("sequence.speed", self.speed, strict=False)
+
+
+@dataclass(frozen=True)
 class SynthSettings:
     """Everything that shapes a labelled sample, besides the skeleton and the seed."""
 
@@ -121,6 +269,9 @@ class SynthSettings:
     placement: Placement = field(default_factory=Placement)
     noise: Noise = field(default_factory=Noise)
     background: Background = field(default_factory=Background)
+    arena: Arena = field(default_factory=Arena)
+    frames: Frames = field(default_factory=Frames)
+    sequence: Sequences = field(default_factory=Sequences)
     full_frame: Bool = False  # also store the full noisy frame (detection path of inference)
     roi_render: Bool = True  # False: render the full frame, then crop (the naive path, for benchmarks)
     min_fill: Fraction = 0.008  # least fraction of the crop that the object (within the cube) covers
@@ -140,24 +291,12 @@ def settings_from_dict(raw: dict[str, Any], where: str) -> SynthSettings:
     return load(SynthSettings, raw, where)
 
 
-def default_camera(skel: Skeleton) -> Camera:
-    """A camera that frames the skeleton's home extent to about 40% of a 640 x 480 frame."""
-    extent = float((skel.home.max(0).values - skel.home.min(0).values).norm()) or 0.1
-    extent = max(extent, 0.02)
-    distance = 575.8 * extent / (0.4 * 480)
-    return Camera(distance=(0.9 * distance, 1.1 * distance), view="front")
-
-
 def settings_for(skel: Skeleton, overrides: list[str] | tuple[str, ...] = ()) -> SynthSettings:
     """Defaults <- sidecar (camera, cube_mm, synth section) <- ``key=value`` overrides, validated
     (:class:`skeletons.config.ConfigError` naming the key, the value and what was expected)."""
     raw: dict[str, Any] = dict(skel.sidecar.synth)
     camera = skel.sidecar.camera or default_camera(skel)
     raw["camera"] = {**dataclasses.asdict(camera), **raw.get("camera", {})}
-    if skel.sidecar.cube_mm is not None:
-        raw.setdefault("cube_mm", skel.sidecar.cube_mm)
-    else:
-        extent = float((skel.home.max(0).values - skel.home.min(0).values).norm())
-        raw.setdefault("cube_mm", max(1150.0 * extent, 30.0))  # the home pose spans most of the cube
+    raw.setdefault("cube_mm", skel.sidecar.cube_mm or default_cube_mm(skel))
     raw = merge(raw, parse_overrides(list(overrides)))
     return load(SynthSettings, raw, f"{skel.sidecar.path or skel.urdf_path} synth settings")

@@ -83,13 +83,15 @@ def third_party(tmp_path: Path) -> Path:
 @pytest.fixture(scope="session")
 def tiny_data(tmp_path_factory) -> Path:
     """A small mouse data set: <root>/mouse/{train,val,test,test_full} (crop 48 px, headings within
-    +-45 degrees, 320 + 64 + 32 samples, 6 full frames)."""
+    +-45 degrees, 320 + 64 + 32 samples, 6 full frames). The crops have the plain cage background (a
+    tiny net learns them in seconds); the full frames are lab arenas."""
     import skeletons
     from synth.generate import Job, generate
     from synth.settings import settings_for
 
     root = tmp_path_factory.mktemp("data")
-    settings = settings_for(skeletons.load("mouse"), ["crop_px=48", "shard_size=160", "placement.yaw=90"])
+    cage = ["background.kind=cage", "background.walls=0.5", "background.wall_distance=[0.03, 0.1]"]
+    settings = settings_for(skeletons.load("mouse"), ["crop_px=48", "shard_size=160", "placement.yaw=90", *cage])
     for split, n in (("train", 320), ("val", 64), ("test", 32)):
         generate(Job("mouse", settings, split, n, root / "mouse" / split), workers=1, progress=False)
     full = settings_for(skeletons.load("mouse"), ["crop_px=48", "shard_size=6", "placement.yaw=90", "full_frame=true"])

@@ -9,6 +9,8 @@ cube; the cube is projected to a square crop, resized, and depth inside the cube
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from synth.camera import Intrinsics, crop_from_frame, crop_intrinsics, cube_box
@@ -61,15 +63,19 @@ def _dominant_plane(pts: np.ndarray) -> tuple[np.ndarray, float]:
     return fit_plane(pts[:: max(1, len(pts) // 800)], np.random.default_rng(0), iters=32)
 
 
-def floor_plane(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float) -> tuple[np.ndarray, float] | None:
-    """The dominant plane (cage floor, tank bottom) around ``center_mm``: (normal, offset), or None."""
+def floor_plane(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float,
+                fit: Callable[[np.ndarray], tuple[np.ndarray, float]] | None = None) -> tuple[np.ndarray, float] | None:
+    """The dominant plane (cage floor, tank bottom) around ``center_mm``: (normal, offset), or None.
+    ``fit``: points (N, 3) -> plane in place of the RANSAC here (inference passes a faster equal one)."""
     pts = _ball_points(depth_mm, k, center_mm, cube_mm)
-    return _dominant_plane(pts) if len(pts) >= 10 else None
+    return (fit or _dominant_plane)(pts) if len(pts) >= 10 else None
 
 
 def gated_points(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float,
-                 gate_mm: float, floor: tuple[float, float] | None = None) -> np.ndarray:
-    """Camera-frame points (N, 3) mm of the object in the cube around ``center_mm``.
+                 gate_mm: float, floor: tuple[float, float] | None = None,
+                 fit: Callable[[np.ndarray], tuple[np.ndarray, float]] | None = None) -> np.ndarray:
+    """Camera-frame points (N, 3) mm of the object in the cube around ``center_mm`` (``fit``: see
+    :func:`floor_plane`).
 
     ``floor`` None: depth within the cube and within ``gate_mm`` of the nearest such pixel (2nd
     percentile; the hand is the nearest thing). ``floor`` (lo, hi): the dominant plane (cage floor,
@@ -81,17 +87,18 @@ def gated_points(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cub
     if floor is None:
         near = np.percentile(pts[:, 2], 2)
         return pts[pts[:, 2] <= near + (gate_mm if gate_mm > 0 else cube_mm / 2)]
-    n, d = _dominant_plane(pts)
+    n, d = (fit or _dominant_plane)(pts)
     height = pts @ n - d
     return pts[(height > floor[0]) & (height < floor[1])]
 
 
 def refine_center(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float,
-                  gate_mm: float, floor: tuple[float, float] | None = None, iters: int = 2) -> np.ndarray | None:
+                  gate_mm: float, floor: tuple[float, float] | None = None, iters: int = 2,
+                  fit: Callable[[np.ndarray], tuple[np.ndarray, float]] | None = None) -> np.ndarray | None:
     """Centre of mass of the object's points in the cube, iterated; None when the cube is empty."""
     c = np.asarray(center_mm, dtype=np.float64)
     for i in range(iters):
-        pts = gated_points(depth_mm, k, c, cube_mm, gate_mm, floor)
+        pts = gated_points(depth_mm, k, c, cube_mm, gate_mm, floor, fit)
         if len(pts) < 10:
             return None if i == 0 else c
         c = pts.mean(0)
@@ -120,9 +127,13 @@ def crop_normalized(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, 
 
 
 def object_crop(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float, out_px: int,
-                floor: tuple[float, float] | None) -> np.ndarray:
-    """The network input at a refined centre: with a floor band, walls above it are removed."""
-    plane = floor_plane(depth_mm, k, center_mm, cube_mm) if floor is not None else None
+                floor: tuple[float, float] | None,
+                fit: Callable[[np.ndarray], tuple[np.ndarray, float]] | None = None,
+                plane: tuple[np.ndarray, float] | None = None) -> np.ndarray:
+    """The network input at a refined centre: with a floor band, walls above it are removed
+    (``plane``: a floor already fitted, in place of fitting one around the centre)."""
+    if plane is None and floor is not None:
+        plane = floor_plane(depth_mm, k, center_mm, cube_mm, fit)
     return crop_normalized(depth_mm, k, center_mm, cube_mm, out_px, plane, None if floor is None else floor[1])[0]
 
 

@@ -8,7 +8,7 @@ from bench.paper_table import PAPER, object_section, twists_section
 
 
 def _method(mean: float, fps1: float = 100.0) -> dict:
-    full = {"frames": 10, "found": 9, "missed": 1, "found_rate": 0.9, "mean_mm_found": mean + 2, "pipeline_fps_batch1": 30.0}
+    full = {"frames_with_object": 10, "found": 9, "found_rate": 0.9, "mean_mm_found": mean + 2, "pipeline_fps_batch1": 30.0}
     return {"sets": {"all": {"mean_mm": mean, "median_mm": mean * 0.8}, "nyu14": {"mean_mm": mean + 1.0, "median_mm": mean}},
             "fps_batch1": fps1, "fps_batch64": 10 * fps1, "full_frames": full}
 

@@ -30,25 +30,24 @@ def runs(tiny_data: Path, tmp_path_factory) -> Path:
     return root
 
 
-def _camera(split: Split) -> Intrinsics:
-    cam = split.manifest["settings"]["camera"]
-    return Intrinsics(cam["fx"], cam["fy"], cam["cx"], cam["cy"], cam["width"], cam["height"])
+def _camera(split: Split, i: int = 0) -> Intrinsics:
+    """Sample i's full-frame camera (synth draws one per shard)."""
+    return Intrinsics.from_array(split[i]["frame_intrinsics"])
 
 
 def test_estimate_recovers_rendered_full_frames(runs: Path, tiny_data: Path) -> None:
     est = PoseEstimator.load(runs / "mouse" / "para-tiny")
     split = Split(tiny_data / "mouse" / "test_full")
-    k = _camera(split)
     errs = []
     for i in range(len(split)):
-        s = split[i]
+        s, k = split[i], _camera(split, i)
         res = est.estimate(s["full"], k)
         assert res.found, res.reason
         assert np.linalg.norm(res.center - s["keypoints"].mean(0)) < 60  # detection found the mouse
         errs.append(np.linalg.norm(res.keypoints - s["keypoints"], axis=-1).mean())
     assert np.mean(errs) < 45, errs  # mm; loose, for a tiny model
-    batch = est.estimate_batch([split[0]["full"], split[1]["full"].astype(np.float32)], [k, k])
-    assert np.allclose(batch[0].keypoints, est.estimate(split[0]["full"], k).keypoints, atol=1e-3)
+    batch = est.estimate_batch([split[0]["full"], split[1]["full"].astype(np.float32)], [_camera(split, 0), _camera(split, 1)])
+    assert np.allclose(batch[0].keypoints, est.estimate(split[0]["full"], _camera(split, 0)).keypoints, atol=1e-3)
 
 
 @pytest.mark.parametrize("bad,match", [
@@ -99,7 +98,7 @@ def test_eval_writes_every_report_file(runs: Path, tiny_data: Path, tmp_path: Pa
     assert res["methods"]["para"]["sets"]["all"]["mean_mm"] == pytest.approx(np.linalg.norm(own - gt, axis=-1).mean(), rel=1e-4)
     for r in res["methods"].values():
         ff = r["full_frames"]
-        assert r["fps_batch1"] > 0 and ff["frames"] == 6 and ff["found"] + ff["missed"] == 6
+        assert r["fps_batch1"] > 0 and ff["frames_with_object"] + ff["frames_without_object"] == 6 and ff["found"] <= 6
     assert res["methods"]["seq"]["stages_reset"] is not None and len(res["methods"]["seq"]["stages_reset"]) <= 5
     text = (folder / "report.md").read_text()
     assert "| deep-L2S-seq |" in text and "| CNN-baseline |" in text and "% found)" in text
@@ -175,10 +174,12 @@ def test_recentring_on_the_true_keypoints_gives_the_training_centre(runs: Path, 
     offsets = []
     for i in range(len(split)):
         s = split[i]
-        _, center = est.crop_around(s["full"], _camera(split), s["keypoints"])
+        _, center = est.crop_around(s["full"], _camera(split, i), s["keypoints"])
         offsets.append(np.linalg.norm(center - oracle.centers[i].numpy()))
-    # mm; the floor is fitted to a different view, so a frame beside a cage wall can be ~17 mm off
-    assert np.median(offsets) < 5.0, offsets
+    # mm; the floor is fitted to a different view (the frame's window against the crop's, each with its
+    # own sensor noise), so a frame beside an arena wall or equipment can be ~20 mm off: 6 frames gave a
+    # median of 5.8 mm with the lab arenas (3.4 with the plain cage walls before them)
+    assert np.median(offsets) < 8.0, offsets
 
 
 def test_facing_matches_the_cross_product_of_the_surface_tangents() -> None:

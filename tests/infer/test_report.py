@@ -31,7 +31,8 @@ def test_curve_range_follows_the_errors() -> None:
 
 
 def _res(found_rate: float = 0.95) -> dict:
-    ff = {"frames": 20, "found": 19, "missed": 1, "found_rate": found_rate, "mean_mm_found": 9.0, "pipeline_fps_batch1": 40.0}
+    ff = {"frames_with_object": 20, "found": 19, "found_rate": found_rate, "mean_mm_found": 9.0, "pipeline_fps_batch1": 40.0,
+          "frames_without_object": 4, "false_positives": 1}
     sets = {"nyu14": {"mean_mm": 12.5, "median_mm": 11.0, "worst_mm": 40.0}, "all": {"mean_mm": 11.25, "median_mm": 10.0, "worst_mm": 38.0}}
     return {"object": "hand", "test_frames": 20, "preset": "fast", "num_keypoints": 23, "curve_range_mm": 40.0,
             "methods": {"seq": {"sets": sets, "full_frames": ff, "fps_batch1": 120.0, "fps_batch64": 900.0, "stages_reset": [3, 7]}}}
@@ -40,7 +41,7 @@ def _res(found_rate: float = 0.95) -> dict:
 def test_one_keypoint_set_per_table_and_found_rate_beside_full_frame_means() -> None:
     rows = table(_res(), "nyu14")
     assert rows[0].count("network FPS") == 2 and "pipeline FPS b=1" in rows[0]
-    assert rows[2] == "| deep-L2S-seq | 12.50 | 11.00 | 40.0 | 9.0 (95.0% found) | 120 | 900 | 40 |"
+    assert rows[2] == "| deep-L2S-seq | 12.50 | 11.00 | 40.0 | 9.0 (95.0% found, 1/4 empty frames reported) | 120 | 900 | 40 |"
     md = markdown(_res(), {"nyu14": "NYU-14", "all": "all 23 keypoints"}, True)
     assert "## NYU-14" in md and "## all 23 keypoints" in md and "| deep-L2S-seq | 11.25 |" in md
     assert "2 of 23 stages reset to the identity by validation (stages 3, 7)." in md

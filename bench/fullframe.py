@@ -1,0 +1,301 @@
+"""python -m bench.fullframe [--objects mouse fish hand] [--size small] [--resume]   (make bench-fullframe)
+
+Full frames and recordings as labs make them, per object: render the data (arenas, cameras, absent
+frames, sequences), train para and seq (fast preset), then measure on the test_full split the found
+rate, false positives and the error over found frames beside the crop error, with and without a
+background; the mouse also on arena kinds it never saw in training (mazes); detection time and the
+whole pipeline's FPS; and tracking through the sequences split against per-frame estimation (error,
+found rate, jitter raw and smoothed), with the speed of ``infer track`` and where its time goes.
+Writes results/fullframe/<object>.json and the "Full frames and tracking" section of RESULTS.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bench.paper_table import Step, commit, load_done, run_step, save_done
+
+OBJECTS = ("mouse", "fish", "hand")
+MAZES = ("plus_maze", "y_maze")
+MOUSE_TRAIN_KINDS = ("open_square", "open_round", "home_cage", "operant")  # mazes held out of training
+BEGIN, END = "<!-- fullframe:begin -->", "<!-- fullframe:end -->"
+FAST = ["seq.ablation=false"]  # the roll-in ablation belongs to the paper table, not here
+
+
+def plan(obj: str, size: str, data: Path, runs: Path, workers: int, seq_steps: int) -> list[Step]:
+    """The user's commands: synth (mouse: mazes held out, plus a maze-only test split), train para, seq."""
+    kinds = [f"arena.kinds=[{','.join(MOUSE_TRAIN_KINDS)}]"] if obj == "mouse" else []
+    steps = [Step(f"{obj}: synth", ["-m", "synth", "all", "--object", obj, "--size", size, "--root", str(data),
+                                    "--workers", str(workers), "--quiet", *kinds])]
+    if obj == "mouse":
+        steps.append(Step("mouse: synth held-out mazes", ["-m", "synth", "--object", "mouse", "--split", "test_full_mazes",
+                                                          "--n", "100", "--out", str(data / "mouse" / "test_full_mazes"),
+                                                          "--workers", str(workers), "--quiet", "full_frame=true", "shard_size=50",
+                                                          "frames.absent=0.1", f"arena.kinds=[{','.join(MAZES)}]"]))
+    where = [f"data={data}", f"runs={runs}"]
+    steps += [Step(f"{obj}: train {m}", ["-m", "train", "--object", obj, "--method", m, "--preset", "fast", "--quiet", *where,
+                                         *FAST, *([f"seq.steps={seq_steps}"] if m == "seq" else [])]) for m in ("para", "seq")]
+    return steps
+
+
+def crop_error(run: Path, test_dir: Path) -> dict[str, Any]:
+    """Mean error (mm) of a run on the test split's crops, over the report's keypoint set."""
+    from infer import metrics
+    from infer.estimator import PoseEstimator
+    from synth.shards import Split
+    from train.data import prepare
+
+    est = PoseEstimator.load(run)
+    split = Split(test_dir)
+    gt = split.batch(np.arange(len(split)), keys=("keypoints",))["keypoints"].astype(np.float64)
+    name, kps = metrics.table_keypoints(est.skel)
+    crop = metrics.evaluate_crops(est, prepare(test_dir, est.skel, est.cfg), gt, est.cfg.method)
+    return {"set": name, "keypoints": kps, **{k: v for k, v in metrics.summary(crop.dist, kps).items() if k != "max_mm_per_frame"}}
+
+
+def full_frame_figures(run: Path, folder: Path, keypoints: list[int], modes: tuple[str, ...]) -> dict[str, Any]:
+    """infer.fullframe_eval's figures without the per-frame records (kept in a side file)."""
+    from infer.estimator import PoseEstimator
+    from infer.fullframe_eval import evaluate_full_frames
+
+    res = evaluate_full_frames(PoseEstimator.load(run), folder, modes=modes, keypoints=keypoints)
+    return {m: {k: v for k, v in res[m].items() if k != "per_frame"} for m in modes} | {"frames": res["frames"]}
+
+
+def sequences(split_dir: Path) -> list[dict[str, np.ndarray]]:
+    """The sequences split as recordings: frames (n, H, W), truth (n, T, 3) mm (NaN: absent), intrinsics."""
+    from synth.shards import Split
+
+    split = Split(split_dir)
+    ids = split.batch(np.arange(len(split)), keys=("sequence",))["sequence"]
+    out = []
+    for sid in np.unique(ids):
+        idx = np.flatnonzero(ids == sid)
+        b = split.batch(idx, keys=("full", "keypoints", "present", "frame_intrinsics"))
+        out.append({"frames": b["full"], "truth": b["keypoints"].astype(np.float64), "present": b["present"].astype(bool),
+                    "intrinsics": b["frame_intrinsics"][0]})
+    return out
+
+
+def tracking(run: Path, split_dir: Path, keypoints: list[int], repeat: int = 20) -> dict[str, Any]:
+    """Tracked (infer.track) against per-frame estimation on every sequence: error over found frames,
+    found rate and jitter (mean acceleration error) raw, Savitzky-Golay and One-Euro; then the speed of
+    tracking one sequence repeated ``repeat`` times from a .npy, decoding and writing included."""
+    from infer.detect import build_background
+    from infer.estimator import PoseEstimator
+    from infer.readers import open_recording
+    from infer.readers.stack import write_stack
+    from infer.session import read_session
+    from infer.smoothing import jitter
+    from infer.track import TrackSettings, track
+    from synth.camera import Intrinsics
+
+    est = PoseEstimator.load(run)
+    seqs = sequences(split_dir)
+    acc: dict[str, list] = {k: [] for k in ("tracked_raw", "tracked_savgol", "tracked_one_euro", "per_frame")}
+    found: dict[str, list] = {"tracked": [], "per_frame": []}
+    truths, presents = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for j, s in enumerate(seqs):
+            k = Intrinsics.from_array(s["intrinsics"])
+            path = write_stack(Path(tmp) / f"seq{j}.npy", s["frames"])
+            track(open_recording(path), est, k, Path(tmp) / "out", f"seq{j}", TrackSettings(), progress=False)
+            data, _ = read_session(Path(tmp) / "out" / f"seq{j}.h5")
+            bg = build_background(s["frames"])
+            per = np.full_like(s["truth"], np.nan)
+            for i, frame in enumerate(s["frames"]):
+                e = est.estimate(frame, k, background=bg)
+                if e.found:
+                    per[i] = e.keypoints
+            for key, arr in (("tracked_raw", data["keypoints_raw"]), ("tracked_savgol", data["keypoints"]),
+                             ("tracked_one_euro", data["keypoints_one_euro"]), ("per_frame", per)):
+                arr = np.where(data["found"][:, None, None], arr, np.nan) if key.startswith("tracked") else arr
+                acc[key].append(arr[:, keypoints])
+            found["tracked"].append(data["found"].astype(bool))
+            found["per_frame"].append(np.isfinite(per[:, 0, 0]))
+            truths.append(s["truth"][:, keypoints])
+            presents.append(s["present"])
+        speed = track_speed(est, seqs, repeat, Path(tmp))
+    return {"sequences": len(seqs), "frames": int(sum(len(p) for p in presents)),
+            "frames_with_object": int(sum(p.sum() for p in presents)),
+            **{key: _track_figures(acc[key], found["tracked" if key.startswith("tracked") else "per_frame"], truths, presents, jitter)
+               for key in acc}, "speed": speed}
+
+
+def _track_figures(tracks, founds, truths, presents, jitter) -> dict[str, Any]:
+    errs = np.concatenate([np.linalg.norm(t - g, axis=-1).mean(-1)[f & p] for t, g, f, p in zip(tracks, truths, founds, presents, strict=True)])
+    with_obj = sum(int(p.sum()) for p in presents)
+    hits = sum(int((f & p).sum()) for f, p in zip(founds, presents, strict=True))
+    false = sum(int((f & ~p).sum()) for f, p in zip(founds, presents, strict=True))
+    jit = [jitter(t, g) for t, g in zip(tracks, truths, strict=True)]
+    jit = [x for x in jit if np.isfinite(x)]
+    return {"found_rate": hits / max(with_obj, 1), "false_positives": false, "mean_mm_found": float(errs.mean()) if len(errs) else None,
+            "jitter_mm_per_frame2": float(np.mean(jit)) if jit else None}
+
+
+def track_speed(est, seqs: list[dict[str, np.ndarray]], repeat: int, tmp: Path) -> dict[str, Any]:
+    """``infer track``'s frames/s on the 640x480 (else the first) sequence repeated ``repeat`` times,
+    read from a .npy: decode, detection, crops, network, confidence and writes (no MP4), per stage."""
+    from infer.readers import open_recording
+    from infer.readers.stack import write_stack
+    from infer.track import TrackSettings, track
+    from synth.camera import Intrinsics
+
+    s = next((q for q in seqs if q["frames"].shape[1:] == (480, 640)), seqs[0])
+    frames = np.concatenate([s["frames"]] * repeat)
+    path = write_stack(tmp / "speed.npy", frames)
+    t0 = time.perf_counter()
+    res = track(open_recording(path), est, Intrinsics.from_array(s["intrinsics"]), tmp / "speed", "speed", TrackSettings(), progress=False)
+    seconds = time.perf_counter() - t0
+    return {"frames": len(frames), "size": f"{frames.shape[2]}x{frames.shape[1]}", "fps": len(frames) / seconds,
+            "seconds_per_stage": res["seconds"]}
+
+
+def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
+    """Every figure of one object (runs trained by :func:`plan`)."""
+    root = data / obj
+    res: dict[str, Any] = {"object": obj}
+    for method in ("para", "seq"):
+        run = runs / obj / f"{method}-fast"
+        crop = crop_error(run, root / "test")
+        entry = {"crop": crop, "full_frames": full_frame_figures(run, root / "test_full", crop["keypoints"], ("none", "sample"))}
+        if obj == "mouse":
+            entry["held_out_mazes"] = full_frame_figures(run, root / "test_full_mazes", crop["keypoints"], ("none", "sample"))
+        if method == "seq":
+            entry["tracking"] = tracking(run, root / "sequences", crop["keypoints"])
+        res[method] = entry
+    return res
+
+
+def _f(x: float | None, nd: int = 2) -> str:
+    return "-" if x is None else f"{x:.{nd}f}"
+
+
+def _ff_cells(ff: dict[str, Any], crop_mm: float) -> str:
+    ratio = None if ff.get("mean_mm_found") is None else ff["mean_mm_found"] / crop_mm
+    found = f"{100 * ff['found_rate']:.1f}% ({ff['found']}/{ff['frames_with_object']})"
+    return (f"{found} | {ff['false_positives']}/{ff['frames_without_object']} | {_f(ff.get('mean_mm_found'))} | {_f(ratio)} | "
+            f"{_f(ff.get('pipeline_fps_batch1'), 0)}")
+
+
+def full_frame_table(all_res: dict[str, dict[str, Any]], key: str) -> list[str]:
+    """One row per object, method and background: found rate, false positives, mean over found frames
+    beside the crop mean, their ratio (target <= 1.15 for seq) and the pipeline's FPS at batch 1."""
+    lines = ["| object | method | crop mean (mm) | background | found (of frames with the object) | reported in empty frames | "
+             "mean over found (mm) | / crop mean | pipeline FPS b=1 |", "|---|---|---|---|---|---|---|---|---|"]
+    for obj, res in all_res.items():
+        for method in ("para", "seq"):
+            entry = res.get(method, {})
+            if key not in entry:
+                continue
+            crop = entry["crop"]["mean_mm"]
+            for mode, label in (("none", "none"), ("sample", "empty scene")):
+                if mode in entry[key]:
+                    lines.append(f"| {obj} | {method} | {crop:.2f} | {label} | {_ff_cells(entry[key][mode], crop)} |")
+    return lines
+
+
+def tracking_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
+    lines = ["| object | frames (with object) | estimate | found | reported while absent | mean over found (mm) | jitter (mm/frame^2) |",
+             "|---|---|---|---|---|---|---|"]
+    names = {"per_frame": "per frame (detect every frame)", "tracked_raw": "tracked, raw", "tracked_savgol": "tracked, Savitzky-Golay",
+             "tracked_one_euro": "tracked, One-Euro (causal)"}
+    for obj, res in all_res.items():
+        t = res.get("seq", {}).get("tracking")
+        if not t:
+            continue
+        for key, label in names.items():
+            r = t[key]
+            lines.append(f"| {obj} | {t['frames']} ({t['frames_with_object']}) | {label} | {100 * r['found_rate']:.1f}% | "
+                         f"{r['false_positives']} | {_f(r['mean_mm_found'])} | {_f(r['jitter_mm_per_frame2'])} |")
+    return lines
+
+
+def speed_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
+    lines = ["| object | frames | size | infer track FPS (decode to written session) | where the time goes (s) |", "|---|---|---|---|---|"]
+    for obj, res in all_res.items():
+        t = res.get("seq", {}).get("tracking")
+        if t:
+            sp = t["speed"]
+            stages = ", ".join(f"{k} {v:.2f}" for k, v in sorted(sp["seconds_per_stage"].items(), key=lambda kv: -kv[1]))
+            lines.append(f"| {obj} | {sp['frames']} | {sp['size']} | {sp['fps']:.0f} | {stages} |")
+    return lines
+
+
+def markdown(all_res: dict[str, dict[str, Any]]) -> str:
+    any_res = next(iter(all_res.values()))
+    lines = [BEGIN, "## Full frames and tracking", "",
+             f"Made by `make bench-fullframe` (`python -m bench.fullframe`), measured {any_res.get('measured')} at commit "
+             f"`{str(any_res.get('commit'))[:10]}`, on this machine's 2 cores. Data: `synth all --size small` per object (arenas, "
+             "cameras, 10% empty frames, 10% partly out of view in test_full; the mouse trained without mazes), para and seq of the "
+             "fast preset (seq 1000 steps per stage, no roll-in ablation). Errors over the report's keypoint set (NYU-14 for the hand). "
+             "A mean over found frames always stands beside the found rate.", "",
+             "### Full frames through detection (test_full)", "", *full_frame_table(all_res, "full_frames"), "",
+             "### An arena kind held out of training (the mouse on plus and Y mazes)", "", *full_frame_table(all_res, "held_out_mazes"), "",
+             "### Tracking the sequences split against per-frame estimation (seq)", "", *tracking_table(all_res), "",
+             "### Speed of `infer track` (seq, one sequence repeated, from .npy)", "", *speed_table(all_res), "", END]
+    return "\n".join(lines)
+
+
+def update_results(path: Path, section: str) -> None:
+    """Put ``section`` between the markers of RESULTS.md (appended the first time)."""
+    text = path.read_text() if path.is_file() else ""
+    if BEGIN in text and END in text:
+        text = text[: text.index(BEGIN)] + section + text[text.index(END) + len(END):]
+    else:
+        text = text.rstrip() + "\n\n" + section + "\n"
+    path.write_text(text)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.fullframe", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--objects", nargs="+", default=list(OBJECTS), choices=OBJECTS)
+    ap.add_argument("--size", default="small")
+    ap.add_argument("--data", type=Path, default=Path("data-fullframe"))
+    ap.add_argument("--runs", type=Path, default=Path("runs-fullframe"))
+    ap.add_argument("--results", type=Path, default=Path("results/fullframe"))
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=Path("RESULTS.md"))
+    ap.add_argument("--seq-steps", type=int, default=1000, help="steps per seq stage (the fast preset's 2000-2500 cost 12 min on the hand)")
+    ap.add_argument("--resume", action="store_true", help="reuse finished steps (results/fullframe/steps.json)")
+    ap.add_argument("--measure-only", action="store_true", help="only the measurements, on runs already trained")
+    args = ap.parse_args(argv)
+    env = {**os.environ, "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "egl")}
+    started, sha = time.strftime("%Y-%m-%d %H:%M %Z"), commit()
+    done = load_done(args.results) if args.resume else {}
+    for obj in args.objects:
+        for step in [] if args.measure_only else plan(obj, args.size, args.data, args.runs, args.workers, args.seq_steps):
+            old = done.get(step.name)
+            if old is not None and old.argv == step.argv:
+                print(f"== {step.name}: done by the invocation of {old.started} ({old.seconds:.0f} s)", flush=True)
+                continue
+            step.commit, step.started = sha, started
+            run_step(step, env)
+            done[step.name] = step
+            save_done(args.results, done)
+        t0 = time.perf_counter()
+        res = measure(obj, args.data, args.runs)
+        res.update(measured=started, commit=sha, measure_seconds=time.perf_counter() - t0,
+                   steps={s.name: s.seconds for s in done.values() if s.name.startswith(f"{obj}:")})
+        args.results.mkdir(parents=True, exist_ok=True)
+        (args.results / f"{obj}.json").write_text(json.dumps(res, indent=1))
+        print(json.dumps(res, indent=1)[:3000], flush=True)
+    all_res = {o: json.loads((args.results / f"{o}.json").read_text()) for o in OBJECTS if (args.results / f"{o}.json").is_file()}
+    update_results(args.out, markdown(all_res))
+    print(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

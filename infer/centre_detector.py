@@ -1,0 +1,104 @@
+"""The learned centre detector (:mod:`train.detector`) on full frames: heatmap peak -> frame pixel
+-> the depth there -> a 3D centre, as an :class:`infer.detect.Detection` that the estimator refines
+and crops exactly as it does the geometric detector's (:meth:`infer.estimator.PoseEstimator.crop_at`).
+
+The presence score is the heatmap's peak; below the run's threshold (chosen on its validation split)
+the frame is "absent". With a background (per-pixel median of the recording), the heatmap is kept
+only where the frame is nearer than the background by more than the sensor's noise (dilated by a
+quarter cube): whatever does not move cannot be the peak.
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from infer.detect import DEPTH_RANGE_MM, Detection, Target, floor_margin
+from synth.camera import Intrinsics
+from train.detector import OUT_STRIDE, CentreNet, DetectorConfig, GridMap, decode, grid_input, load_detector, pad4
+
+WINDOW_CELLS = 0.5  # the depth at a peak: over frame pixels within this many grid cells of it
+NEAR_QUANTILE = 25  # ... this percentile of their depths (the body, not the floor beside it)
+
+
+def centre_from_peak(depth_mm: np.ndarray, k: Intrinsics, uv: np.ndarray, radius_px: float,
+                     inward_mm: float) -> np.ndarray | None:
+    """The 3D centre (3,) mm under frame pixel ``uv`` (2,): back-projected at the
+    :data:`NEAR_QUANTILE` of the valid depths within ``radius_px`` of it, moved ``inward_mm`` along
+    the ray (keypoints lie that far beneath the surface the camera sees); None without depth there."""
+    u, v = (int(round(float(c))) for c in uv)
+    r = max(1, int(np.ceil(radius_px)))
+    h, w = depth_mm.shape
+    win = depth_mm[max(v - r, 0) : min(v + r + 1, h), max(u - r, 0) : min(u + r + 1, w)]
+    z = win[(win > DEPTH_RANGE_MM[0]) & (win < DEPTH_RANGE_MM[1])]
+    if len(z) == 0:
+        return None
+    d = float(np.percentile(z, NEAR_QUANTILE))
+    ray = np.array([(float(uv[0]) - k.cx) / k.fx, (float(uv[1]) - k.cy) / k.fy, 1.0])
+    return ray * d + inward_mm * ray / np.linalg.norm(ray)
+
+
+@dataclass
+class CentreDetector:
+    """A trained detector run and the target it looks for (inward depth from its reach)."""
+
+    cfg: DetectorConfig
+    model: CentreNet
+    target: Target
+    run: Path | None = None
+    _bg: tuple[weakref.ref, Intrinsics, np.ndarray] | None = field(default=None, repr=False)
+
+    @classmethod
+    def load(cls, run: str | Path, target: Target) -> CentreDetector:
+        cfg, model = load_detector(run)
+        if abs(cfg.cube_mm - target.cube_mm) > 1e-6:
+            raise ValueError(f"detector {run}: trained for a {cfg.cube_mm:g} mm cube, the pose run uses {target.cube_mm:g} mm")
+        return cls(cfg, model, target, Path(run))
+
+    @torch.no_grad()
+    def heatmap(self, depth_mm: np.ndarray, k: Intrinsics) -> tuple[torch.Tensor, GridMap]:
+        """The network output (3, H', W') on a frame (H, W) mm, and the frame's grid map."""
+        gm = GridMap.of(k, self.cfg.grid_focal)
+        x = grid_input(depth_mm, gm, self.cfg.cube_mm, self.cfg.depth_clip)
+        return self.model(pad4(torch.from_numpy(x)[None]))[0], gm
+
+    def moving(self, depth_mm: np.ndarray, background: np.ndarray, k: Intrinsics, gm: GridMap, shape: tuple[int, int]) -> torch.Tensor:
+        """Output cells (H', W') where the frame is nearer than ``background`` by more than the noise,
+        dilated by a quarter cube; the background's grid is sampled once per array."""
+        if background.shape != depth_mm.shape:
+            raise ValueError(f"background: shape {background.shape}, expected the frame's {depth_mm.shape}")
+        cached = self._bg
+        if cached is None or cached[0]() is not background or cached[1] != k:
+            b = background[gm.rows[:, None], gm.cols[None, :]].astype(np.float32)
+            self._bg = cached = (weakref.ref(background), k, b)
+        b = cached[2]
+        d = depth_mm[gm.rows[:, None], gm.cols[None, :]].astype(np.float32)
+        ok = (d > DEPTH_RANGE_MM[0]) & (b > DEPTH_RANGE_MM[0]) & (b - d > floor_margin(b))
+        r = max(1, round(self.cfg.cube_cells / 4))
+        ok = cv2.dilate(ok.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+        out = np.zeros(shape, np.float32)
+        small = ok[::OUT_STRIDE, ::OUT_STRIDE]
+        out[: small.shape[0], : small.shape[1]] = small
+        return torch.from_numpy(out)
+
+    def detect(self, depth_mm: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
+        """The object's centre in a full frame (H, W) mm, or not found with a reason."""
+        out, gm = self.heatmap(depth_mm, k)
+        if background is not None:
+            fg = self.moving(depth_mm, background, k, gm, tuple(out.shape[1:]))
+            if not fg.any():
+                return Detection(None, "nothing nearer than the background (by more than the noise)")
+            out = torch.cat([torch.where(fg > 0, out[:1], torch.full_like(out[:1], -30.0)), out[1:]])
+        score, xy = decode(out, gm.h, gm.w)
+        if score < self.cfg.threshold:
+            return Detection(None, f"presence {score:.2f} below the detector's threshold {self.cfg.threshold:.2f}: no object", score=score)
+        uv = gm.to_frame(xy)
+        c = centre_from_peak(depth_mm, k, uv, WINDOW_CELLS * max(gm.sx, gm.sy), self.target.reach.depth)
+        if c is None:
+            return Detection(None, f"no depth around the heatmap's peak at pixel ({uv[0]:.0f}, {uv[1]:.0f})", score=score)
+        return Detection(c, score=score)

@@ -1,0 +1,175 @@
+"""Detection measured on a full-frame split: found rate over frames with the object, false positives
+over frames without, the error over found frames beside them, and the whole pipeline's FPS at batch 1,
+with and without a background.
+
+A split's samples have "full" (H, W) uint16 mm and "keypoints" (T, 3) mm; optionally "present"
+(absent-object frames: 0), "background" (H, W) mm (the same view without the object) or a
+"sequence" id (frames of one recording: their median is the background), and per-frame intrinsics
+in "frame_intrinsics" (fx, fy, cx, cy, width, height); else the manifest's camera.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from infer.detect import Detection, build_background
+from infer.estimator import Estimate, PoseEstimator
+from synth.camera import Intrinsics
+from synth.shards import Split
+
+MODES = ("none", "sample", "sequence")  # where a background comes from
+MIN_EMPTY = 3  # a sequence's frames without the object make its background when it has this many
+
+
+def frame_intrinsics(split: Split, sample: dict[str, np.ndarray]) -> Intrinsics:
+    """The sample's own full-frame intrinsics, else the manifest's camera."""
+    if "frame_intrinsics" in sample:
+        return Intrinsics.from_array(sample["frame_intrinsics"])
+    cam = split.manifest["settings"]["camera"]
+    return Intrinsics(cam["fx"], cam["fy"], cam["cx"], cam["cy"], cam["width"], cam["height"])
+
+
+def backgrounds(split: Split, idx: list[int], mode: str) -> dict[int, np.ndarray | None]:
+    """Per frame its background: none; the sample's own ("sample"); or the median of its sequence's
+    frames ("sequence"): of those without the object when there are :data:`MIN_EMPTY`, else all."""
+    if mode == "none":
+        return {i: None for i in idx}
+    if mode == "sample":
+        return {i: split[i]["background"].astype(np.float32) for i in idx}
+    if mode != "sequence":
+        raise ValueError(f"background mode {mode!r}: expected one of {MODES}")
+    groups: dict[int, list[int]] = defaultdict(list)
+    for i in idx:
+        groups[int(split[i]["sequence"])].append(i)
+    out = {}
+    for members in groups.values():
+        empty = [i for i in members if "present" in split[i] and not split[i]["present"]]
+        use = empty if len(empty) >= MIN_EMPTY else members  # a short sequence's median holds a mouse that sat still
+        bg = build_background(np.stack([split[i]["full"] for i in use]))
+        out.update({i: bg for i in members})
+    return out
+
+
+def summarise(records: list[dict[str, Any]], cube_mm: float, min_confidence: float) -> dict[str, Any]:
+    """Found rate, false positives, errors over found frames (never one without the others)."""
+    with_obj = [r for r in records if r["present"]]
+    without = [r for r in records if not r["present"]]
+    found = [r for r in with_obj if r["found"] and r["confidence"] >= min_confidence]
+    errs = np.array([r["error_mm"] for r in found])
+    return {
+        "frames_with_object": len(with_obj), "found": len(found), "found_rate": len(found) / max(len(with_obj), 1),
+        "mean_mm_found": float(errs.mean()) if len(errs) else None,
+        "median_mm_found": float(np.median(errs)) if len(errs) else None,
+        "wrong_object": int(sum(r["centre_error_mm"] > cube_mm / 2 for r in found)),  # found, but the crop missed it
+        "frames_without_object": len(without),
+        "false_positives": int(sum(r["found"] and r["confidence"] >= min_confidence for r in without)),
+        "min_confidence": min_confidence,
+        "pipeline_fps_batch1": len(records) / max(sum(r["seconds"] for r in records), 1e-9),
+        "pipeline_ms_median": 1000 * float(np.median([r["seconds"] for r in records])) if records else None,
+    }
+
+
+def _record(est: PoseEstimator, s: dict[str, np.ndarray], k: Intrinsics, bg: np.ndarray | None, keypoints: list[int]) -> dict[str, Any]:
+    t0 = time.perf_counter()
+    e: Estimate = est.estimate(s["full"], k, background=bg)
+    seconds = time.perf_counter() - t0
+    present = bool(s["present"]) if "present" in s else True
+    rec = {"present": present, "found": e.found, "confidence": e.confidence, "seconds": seconds, "reason": e.reason,
+           "error_mm": None, "centre_error_mm": None}
+    if e.found and present:
+        truth = s["keypoints"][keypoints]
+        rec["error_mm"] = float(np.linalg.norm(e.keypoints[keypoints] - truth, axis=-1).mean())
+        rec["centre_error_mm"] = float(np.linalg.norm(e.keypoints.mean(0) - s["keypoints"].mean(0)))
+    return rec
+
+
+def evaluate_full_frames(est: PoseEstimator, folder: str | Path, modes: tuple[str, ...] = ("none",),
+                         limit: int | None = None, keypoints: list[int] | None = None,
+                         min_confidence: float = 0.0, warmup: int = 2) -> dict[str, Any]:
+    """Per background mode (see :data:`MODES`) the :func:`summarise` figures of ``est`` on the first
+    ``limit`` frames of the split at ``folder``; errors over ``keypoints`` (default all); an FPS
+    is the whole of :meth:`PoseEstimator.estimate` at batch 1 (detection, crops, network, re-centring,
+    confidence), not counting building backgrounds. ``per_frame`` keeps each frame's record."""
+    split = Split(Path(folder))
+    idx = list(range(min(limit or len(split), len(split))))
+    kp = list(range(len(est.skel.keypoints))) if keypoints is None else list(keypoints)
+    out: dict[str, Any] = {"folder": str(folder), "frames": len(idx)}
+    for mode in modes:
+        bgs = backgrounds(split, idx, mode)
+        s0 = split[idx[0]]
+        for _ in range(warmup):  # a traced graph's first calls are slow
+            est.estimate(s0["full"], frame_intrinsics(split, s0), background=bgs[idx[0]])
+        records = []
+        for i in idx:
+            s = split[i]
+            records.append(_record(est, s, frame_intrinsics(split, s), bgs[i], kp))
+        out[mode] = {**summarise(records, est.cube_mm, min_confidence), "per_frame": records}
+    return out
+
+
+def _detection_record(detect: Callable[[np.ndarray, Intrinsics, np.ndarray | None], Detection], s: dict[str, np.ndarray],
+                      k: Intrinsics, bg: np.ndarray | None, refine: Callable[[np.ndarray, Intrinsics, np.ndarray], np.ndarray] | None) -> dict[str, Any]:
+    d = s["full"].astype(np.float32)  # as the estimator's check_depth hands frames on
+    t0 = time.perf_counter()
+    det = detect(d, k, bg)
+    seconds = time.perf_counter() - t0
+    present = bool(s["present"]) if "present" in s else True
+    rec = {"present": present, "found": det.found, "score": det.score, "seconds": seconds, "size": f"{k.width}x{k.height}",
+           "reason": det.reason, "centre_error_mm": None, "refined_error_mm": None}
+    if det.found and present:
+        truth = s["keypoints"].astype(np.float64).mean(0)
+        rec["centre_error_mm"] = float(np.linalg.norm(det.center - truth))
+        if refine is not None:
+            rec["refined_error_mm"] = float(np.linalg.norm(refine(d, k, det.center) - truth))
+    return rec
+
+
+def summarise_detection(records: list[dict[str, Any]], cube_mm: float) -> dict[str, Any]:
+    """Found rate (and found with the centre inside the cube's half-width: the crop holds the object),
+    false positives, centre errors over found frames (raw and after the estimator's refinement), and
+    detection ms per frame size (detection alone: from a float32 frame to a Detection)."""
+    with_obj = [r for r in records if r["present"]]
+    found = [r for r in with_obj if r["found"]]
+    key = "refined_error_mm" if found and found[0]["refined_error_mm"] is not None else "centre_error_mm"
+    right = [r for r in found if r[key] < cube_mm / 2]
+    errs = np.array([r[key] for r in found])
+    raw = np.array([r["centre_error_mm"] for r in found])
+    sizes = sorted({r["size"] for r in records})
+    return {
+        "frames_with_object": len(with_obj), "found": len(found), "found_rate": len(found) / max(len(with_obj), 1),
+        "found_right": len(right), "found_right_rate": len(right) / max(len(with_obj), 1),
+        "frames_without_object": len(records) - len(with_obj),
+        "false_positives": int(sum(r["found"] for r in records if not r["present"])),
+        "centre_mm_mean_found": float(raw.mean()) if len(raw) else None,
+        "refined_mm_mean_found": float(errs.mean()) if len(errs) and key == "refined_error_mm" else None,
+        "refined_mm_median_found": float(np.median(errs)) if len(errs) and key == "refined_error_mm" else None,
+        "detect_ms_median": {sz: 1000 * float(np.median([r["seconds"] for r in records if r["size"] == sz])) for sz in sizes},
+        "frames_per_size": {sz: sum(r["size"] == sz for r in records) for sz in sizes},
+    }
+
+
+def evaluate_detection(detect: Callable[[np.ndarray, Intrinsics, np.ndarray | None], Detection], folder: str | Path,
+                       cube_mm: float, modes: tuple[str, ...] = ("none",), limit: int | None = None,
+                       refine: Callable[[np.ndarray, Intrinsics, np.ndarray], np.ndarray] | None = None,
+                       warmup: int = 2) -> dict[str, Any]:
+    """Detection alone (no pose run needed) on a full-frame split, per background mode: the
+    :func:`summarise_detection` figures of ``detect(frame (H, W) float32 mm, intrinsics, background or
+    None) -> Detection``; ``refine(frame, intrinsics, centre) -> centre`` is the estimator's first
+    re-centring (what its crop is cut around), measured beside the raw centre."""
+    split = Split(Path(folder))
+    idx = list(range(min(limit or len(split), len(split))))
+    out: dict[str, Any] = {"folder": str(folder), "frames": len(idx)}
+    for mode in modes:
+        bgs = backgrounds(split, idx, mode)
+        s0 = split[idx[0]]
+        for _ in range(warmup):
+            detect(s0["full"].astype(np.float32), frame_intrinsics(split, s0), bgs[idx[0]])
+        records = [_detection_record(detect, split[i], frame_intrinsics(split, split[i]), bgs[i], refine) for i in idx]
+        out[mode] = {**summarise_detection(records, cube_mm), "per_frame": records}
+    return out

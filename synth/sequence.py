@@ -1,0 +1,240 @@
+"""Short sequences of full frames with smooth motion, as a recording makes them.
+
+One arena and one camera per sequence (the camera is the shard's: a sequence never spans shards),
+the object's shape fixed, its motion smooth: the mouse walks, turns, rears and grooms; the fish swims
+with a travelling tail wave and bends into turns; the hand moves, turns and changes grip. Targets
+change per behaviour segment and pass through two first-order filters, so speeds and joint values
+are continuous and accelerations bounded. Some sequences lose the object for a stretch (present 0).
+Every frame is kept: its status (ok, absent, partial, touching) is measured, not drawn.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from synth import arenas
+from synth.arenas import STATUS, TopArena
+from synth.render import Frame, SampleMaker, Sensor, TopContext
+from synth.sampling import Draw, align, sample_draw, sample_q, sample_shape
+
+RENDER_CHUNK = 8  # frames rendered per batch (full frames are large)
+TAU = 0.25  # seconds: time constant of each of the two smoothing filters
+
+
+@dataclass
+class Smooth:
+    """Two cascaded first-order filters: a target step becomes a C1 ramp (bounded acceleration)."""
+
+    value: np.ndarray
+    mid: np.ndarray
+
+    @staticmethod
+    def at(x) -> Smooth:
+        x = np.asarray(x, float)
+        return Smooth(x.copy(), x.copy())
+
+    def step(self, target, a: float) -> np.ndarray:
+        self.mid = self.mid + a * (np.asarray(target, float) - self.mid)
+        self.value = self.value + a * (self.mid - self.value)
+        return self.value
+
+
+def absent_stretch(rng: np.random.Generator, n: int, p: float) -> tuple[int, int]:
+    """Frames [a, b) without the object (a == b: none)."""
+    if n < 8 or rng.random() >= p:
+        return 0, 0
+    length = int(rng.uniform(0.15, 0.4) * n)
+    a = int(rng.integers(1, n - length))
+    return a, a + length
+
+
+def keyposes(rng: np.random.Generator, maker: SampleMaker, n: int, fps: float, every_s: float) -> np.ndarray:
+    """Joint values (n, D) easing (smoothstep) between poses drawn from the prior every ``every_s``."""
+    step = max(1, int(round(every_s * fps)))
+    keys = np.stack([sample_q(rng, maker.skel, maker.s.pose) for _ in range(n // step + 2)])
+    t = np.arange(n) / step
+    i = t.astype(int)
+    f = t - i
+    w = (f * f * (3 - 2 * f))[:, None]
+    return keys[i] * (1 - w) + keys[i + 1] * w
+
+
+def _segments(rng: np.random.Generator, n: int, fps: float, kinds: dict[str, float]) -> list[str]:
+    """A behaviour per frame: segments of 0.6-2 s drawn with the weights ``kinds``."""
+    names, w = list(kinds), np.array(list(kinds.values()))
+    out: list[str] = []
+    while len(out) < n:
+        out += [names[int(rng.choice(len(names), p=w / w.sum()))]] * max(1, int(rng.uniform(0.6, 2.0) * fps))
+    return out[:n]
+
+
+def _steer(heading: float, xy: np.ndarray, goal: np.ndarray) -> float:
+    """Signed turn (radians) from ``heading`` towards ``goal``."""
+    want = math.atan2(*(goal - xy)[::-1])
+    return (want - heading + math.pi) % (2 * math.pi) - math.pi
+
+
+def top_motion(rng: np.random.Generator, maker: SampleMaker, sensor: Sensor, ctx: TopContext, n: int,
+               scale: float) -> dict[str, np.ndarray]:
+    """Per frame: floor position (n, 2), heading (n,), rear angle (n,) degrees, joint values (n, D) and
+    height above the floor (n,), for a mouse (walk, turn, rear, groom, still) or a fish (cruise,
+    burst, glide, turn) in a top-view arena, kept inside its free regions and the camera's view."""
+    s, arena = maker.s, ctx.arena
+    fps, dt = s.sequence.fps, 1.0 / s.sequence.fps
+    a = 1 - math.exp(-dt / TAU)
+    fish = arenas.FAMILY[arena.kind] == "fish"
+    body = maker.body * scale  # speeds are in body lengths per second
+    kinds = ({"cruise": 0.5, "burst": 0.1, "glide": 0.2, "turn": 0.2} if fish else
+             {"walk": 0.45, "turn": 0.2, "still": 0.1, "rear": 0.15, "groom": 0.1})
+    behaviour = _segments(rng, n, fps, kinds)
+    def ok(p: np.ndarray, tol: float = 0.01) -> bool:  # within the free regions and in view
+        return arena.inside(p, tol) and maker._in_view(sensor.k, ctx, p)
+
+    for _ in range(50):
+        xy, heading = arenas.sample_spot(rng, arena)
+        if ok(xy):
+            break
+    pitch = [i for i, d in enumerate(maker.skel.dof_names) if d.endswith("_pitch")]
+    yaw = [i for i, d in enumerate(maker.skel.dof_names) if d.endswith("_yaw")]
+    lim = maker.skel.limits.numpy()
+    base = keyposes(rng, maker, n, fps, 1.0) * 0.5
+    gap_lo, gap_hi = maker.gap(rng, arena), maker.gap(rng, arena)
+    state = Smooth.at([0.0, 0.0, 0.0, 0.0, gap_lo])  # speed, turn rate, rear, groom, height
+    phase, rear_goal, turn_goal = 0.0, 0.0, 0.0
+    out = {k: [] for k in ("xy", "heading", "rear", "q", "height")}
+    for t in range(n):
+        b = behaviour[t]
+        if t == 0 or b != behaviour[t - 1]:  # a new segment: new goals
+            v = rng.uniform(*s.sequence.speed) * body
+            turn_goal = {"turn": rng.choice([-1, 1]) * math.radians(rng.uniform(90, 180))}.get(b, rng.normal(0, 0.6))
+            speed_goal = {"walk": v, "cruise": v, "burst": 2 * v, "turn": 0.15 * v}.get(b, 0.0)
+            rear_goal = rng.uniform(*s.arena.rodent.rear_deg) if b == "rear" else 0.0
+            height_goal = rng.uniform(min(gap_lo, gap_hi), max(gap_lo, gap_hi))
+        goal_turn, goal_speed = turn_goal, speed_goal
+        ahead = xy + 0.6 * max(state.value[0], 0.3 * body) * np.array([math.cos(heading), math.sin(heading)])
+        if not ok(ahead):  # about to leave the arena or the view: slow down, turn towards its middle
+            goal_turn = 3.0 * np.sign(_steer(heading, xy, np.zeros(2)) or 1.0)
+            goal_speed = 0.2 * speed_goal
+        v, w, rear, groom, height = state.step([goal_speed, goal_turn, rear_goal, float(b == "groom"), height_goal], a)
+        heading += w * dt
+        step = xy + v * dt * np.array([math.cos(heading), math.sin(heading)])
+        xy = step if ok(step, 0.03) else xy  # steering keeps it inside; this only stops runaways
+        q = base[t].copy()
+        if fish:  # a tail wave travelling backwards, stronger with speed, plus a bend into turns
+            phase += 2 * math.pi * float(np.clip(2 + 3 * v / body, 2, 8)) * dt
+            j = np.linspace(0, 1, len(yaw))
+            amp = 0.6 * j**1.5 * (0.3 + 0.7 * min(1.0, v / (2 * body)))
+            q[yaw] = amp * np.sin(phase - 2 * math.pi * 0.9 * j) * lim[yaw, 1] + np.clip(w / 3, -1, 1) * 0.4 * lim[yaw, 1]
+        else:  # gait on the yaw joints while walking, a curled head while grooming
+            phase += 2 * math.pi * 3.0 * dt
+            q[yaw] += 0.15 * min(1.0, v / body) * np.sin(phase + np.arange(len(yaw))) * lim[yaw, 1]
+            head = pitch[: max(1, len(pitch) // 2)]
+            q[head] += groom * (0.7 * lim[head, 1] + 0.05 * np.sin(2 * math.pi * 5 * t * dt))
+        out["xy"].append(xy.copy())
+        out["heading"].append(heading)
+        out["rear"].append(0.0 if fish else rear)
+        out["q"].append(np.clip(q, lim[:, 0], lim[:, 1]))
+        out["height"].append(height)
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def top_sequence(rng: np.random.Generator, maker: SampleMaker, sensor: Sensor, arena: TopArena, n: int,
+                 absent: tuple[int, int]) -> list[Frame]:
+    """The frames of one sequence in a top-view arena, the camera fixed."""
+    ctx = maker.top_context(rng, sensor, arena)
+    _, scale, bones = sample_shape(rng, maker.skel, maker.s)
+    m = top_motion(rng, maker, sensor, ctx, n, scale)
+    draws = []
+    for t in range(n):
+        xy = m["xy"][t]
+        normal = arena.floor.normal(xy)
+        rot = align(normal) @ Rotation.from_euler("z", m["heading"][t]).as_matrix() @ \
+            Rotation.from_euler("y", -m["rear"][t], degrees=True).as_matrix()
+        floor = np.array([*xy, float(arena.floor.height(xy))])
+        draws.append(Draw(m["q"][t], scale, bones, ctx.cam[:3, :3] @ rot, ctx.to_cam(floor)))
+    frames = []
+    for t, p in enumerate(maker.pose(draws)):
+        p, verts = maker.settle(rng, p, ctx, -1, gap=float(m["height"][t]), rear=float(m["rear"][t]))
+        present = not absent[0] <= t < absent[1]
+        status = STATUS["ok"] if present else STATUS["absent"]
+        if present:
+            pts = np.linalg.solve(ctx.cam[:3, :3], (verts - ctx.cam[:3, 3]).T).T  # arena frame
+            status = STATUS["touching"] if arena.wall_distance(pts) < 0.005 else status
+        frames.append(maker.frame_top(rng, sensor, ctx, p if present else None, verts if present else None,
+                                      status, p.draw.target))
+    return frames
+
+
+def hand_sequence(rng: np.random.Generator, maker: SampleMaker, sensor: Sensor, kind: str, n: int,
+                  absent: tuple[int, int]) -> list[Frame]:
+    """The frames of one hand sequence: the desk or room and the body fixed, the hand moving (its
+    forearm, upper arm and held object with it)."""
+    s = maker.s
+    fps, dt = s.sequence.fps, 1.0 / s.sequence.fps
+    a = 1 - math.exp(-dt / (2 * TAU))
+    d0 = sample_draw(rng, maker.skel, s, sensor.k)
+    q = keyposes(rng, maker, n, fps, 0.8)
+    move, spin = Smooth.at(np.zeros(3)), Smooth.at(np.zeros(3))
+    goal_move, goal_spin = np.zeros(3), np.zeros(3)
+    rot, draws = d0.rotation, []
+    for t in range(n):
+        if t % int(0.7 * fps) == 0:
+            goal_move = rng.normal(0, 0.06, 3) * [1, 1, 0.5]
+            goal_spin = rng.normal(0, 0.8, 3)
+        offset = move.step(goal_move, a)
+        rot = Rotation.from_rotvec(spin.step(goal_spin, a) * dt).as_matrix() @ rot
+        draws.append(Draw(q[t], d0.scale, d0.bones, rot, d0.target + offset))
+    posed = maker.pose(draws)
+    g = arenas.gravity(rng, s.arena.hand)
+    verts0 = maker.vertices(posed[0])
+    if kind == "desk":
+        lowest = verts0[int(np.argmax(verts0 @ g.down))]
+        static = arenas.merge(arenas.desk(rng, s.arena.hand, g, lowest + g.down * rng.uniform(0.05, 0.3), d0.target),
+                              arenas.far_wall(rng, s.arena.hand, d0.target))
+    else:
+        static = arenas.room(rng, s.arena.hand, g, d0.target)
+    bend, radius = arenas.arm_bend(rng, s.background), rng.uniform(*s.background.arm_radius)
+    _, elbow0 = arenas.forearm(s.background, posed[0].links[0], d0.scale, bend, radius)
+    body, shoulder = arenas.torso(rng, s.arena.hand, g, elbow0, d0.target) if rng.random() < s.arena.hand.body else ({}, None)
+    frames = []
+    for t, p in enumerate(posed):
+        present = not absent[0] <= t < absent[1]
+        shapes = arenas.merge(static, body)
+        verts = maker.vertices(p) if present else None
+        if present:
+            arm, elbow = arenas.forearm(s.background, p.links[0], d0.scale, bend, radius)
+            shapes = arenas.merge(shapes, arm, {} if shoulder is None else {"cylinder": [arenas.rod(elbow, shoulder, 0.04)]})
+        frames.append(Frame(sensor, p if present else None, verts, shapes, p.draw.target,
+                            STATUS["ok"] if present else STATUS["absent"], arenas.KINDS.index(kind)))
+    return frames
+
+
+def sequences(maker: SampleMaker, rng: np.random.Generator, n: int) -> list[dict[str, np.ndarray]]:
+    """``n`` frames as sequences of ``sequence.frames`` (the last one cut short), each with its own
+    arena, all seen by the shard's camera; labels gain ``sequence`` (an id) and ``frame``."""
+    if maker.legacy:
+        raise ValueError("sequence.frames > 0 needs background.kind=arena (an arena to move in)")
+    length = maker.s.sequence.frames
+    sensor = maker.pick_sensor(rng)
+    out: list[dict[str, np.ndarray]] = []
+    while len(out) < n:
+        m = min(length, n - len(out))
+        seq_id = int(rng.integers(0, 2**62))
+        arena = maker.new_arena(rng)
+        gone = absent_stretch(rng, m, maker.s.sequence.absent)
+        if isinstance(arena, TopArena):
+            frames = top_sequence(rng, maker, sensor, arena, m, gone)
+        else:
+            frames = hand_sequence(rng, maker, sensor, arena, m, gone)
+        for i in range(0, m, RENDER_CHUNK):
+            chunk = frames[i : i + RENDER_CHUNK]
+            for t, (f, r) in enumerate(zip(chunk, maker.render(chunk, full=True), strict=True)):
+                sample = maker.label(rng, f, r, strict=False)
+                sample["sequence"] = np.int64(seq_id)
+                sample["frame"] = np.int32(i + t)
+                out.append(sample)
+    return out

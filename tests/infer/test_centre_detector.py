@@ -1,0 +1,142 @@
+"""The learned centre detector at inference (infer/centre_detector.py): the 3D centre from a peak
+against back-projection, and a detector trained briefly on drawn scenes (a floor, raised wall
+tops, a rounded body; drawn with numpy rather than rendered, so the test is seconds and its truth
+exact) finding the body on scenes it did not see and saying "absent" on empty ones."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from infer.centre_detector import CentreDetector, centre_from_peak
+from infer.detect import Target
+from infer.reach import Reach
+from infer.estimator import DETECTOR_RUN, find_detector
+from synth.camera import Intrinsics, project
+from train.detector import (CentreNet, DetectorConfig, GridMap, Grids, choose_threshold, grid_input, heat_loss,
+                            sample_centre, training_batch, validate)
+from train.loop import batch_indices
+
+K = Intrinsics(570.3, 570.3, 320.0, 240.0, 640, 480)
+SMALL = Intrinsics(285.15, 285.15, 159.75, 119.75, 320, 240)  # drawn scenes: half of K (the grid is the same)
+CUBE = 150.0
+# Only ``depth`` (how deep the centre lies under the surface seen) matters to the learned detector.
+REACH = Reach(90.0, (0.0, 3.0), 120.0, 15.0, (1500.0, 4000.0), 25.0, 10.0, 25.0, "top")
+
+
+def test_centre_from_a_peak_is_the_back_projection_of_its_pixel_at_its_depth():
+    depth = np.full((480, 640), 700.0, np.float32)
+    for uv in ((100.0, 50.0), (320.0, 240.0), (600.4, 470.2)):
+        c = centre_from_peak(depth, K, np.array(uv), 4.0, 0.0)
+        np.testing.assert_allclose(c, [(uv[0] - K.cx) / K.fx * 700, (uv[1] - K.cy) / K.fy * 700, 700], atol=1e-9)
+        deeper = centre_from_peak(depth, K, np.array(uv), 4.0, 12.0)
+        assert abs(np.linalg.norm(deeper - c) - 12.0) < 1e-9
+        np.testing.assert_allclose(project(K, deeper), uv, atol=1e-9)  # moved along the ray
+    assert centre_from_peak(np.zeros((480, 640), np.float32), K, np.array([5.0, 5.0]), 4.0, 0.0) is None
+
+
+def scene(rng: np.random.Generator, present: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """A top view (camera :data:`SMALL`): floor at 650-850 mm, 1-3 wall tops (long, 10-25 mm wide,
+    100-300 mm nearer), and with ``present`` an ellipsoid body 70-90 x 25-35 mm, 25 mm high; (depth
+    (240, 320) mm, its centre (3,) mm: 10 mm under the body's top, as :data:`REACH` says)."""
+    k = SMALL
+    floor = rng.uniform(650, 850)
+    depth = np.full((k.height, k.width), floor, np.float32)
+    v, u = np.mgrid[0 : k.height, 0 : k.width].astype(np.float32)
+    for _ in range(rng.integers(1, 4)):
+        width = rng.uniform(10, 25) * k.fx / floor
+        if rng.random() < 0.5:
+            r0 = rng.uniform(0, k.height)
+            depth[(v[:, 0] > r0) & (v[:, 0] < r0 + width)] = floor - rng.uniform(100, 300)
+        else:
+            c0 = rng.uniform(0, k.width)
+            depth[:, (u[0] > c0) & (u[0] < c0 + width)] = floor - rng.uniform(100, 300)
+    depth *= rng.uniform(0.995, 1.005, depth.shape).astype(np.float32)
+    if not present:
+        return depth, None
+    uc, vc = rng.uniform(0.12, 0.88) * k.width, rng.uniform(0.15, 0.85) * k.height
+    a, b = rng.uniform(35, 45) * k.fx / floor, rng.uniform(12, 17) * k.fx / floor
+    th = rng.uniform(0, np.pi)
+    x, y = (u - uc) * np.cos(th) + (v - vc) * np.sin(th), -(u - uc) * np.sin(th) + (v - vc) * np.cos(th)
+    r2 = (x / a) ** 2 + (y / b) ** 2
+    body = floor - 25 * np.sqrt(np.clip(1 - r2, 0, 1))
+    depth = np.where(r2 < 1, np.minimum(depth, body), depth)
+    top = floor - 25
+    return depth.astype(np.float32), np.array([(uc - k.cx) / k.fx * (top + 10), (vc - k.cy) / k.fy * (top + 10), top + 10])
+
+
+def grids(rng: np.random.Generator, n: int, cfg: DetectorConfig) -> tuple[Grids, list[np.ndarray], list[np.ndarray | None]]:
+    g, frames, truths = Grids([], [], [], [], []), [], []
+    gm = GridMap.of(SMALL, cfg.grid_focal)
+    for i in range(n):
+        d, c = scene(rng, i % 4 != 0)  # a quarter empty
+        s = {"keypoints": np.full((5, 3), np.nan) if c is None else np.tile(c, (5, 1)), "present": np.uint8(c is not None)}
+        xy, z = sample_centre(s, SMALL, gm)
+        g.inputs.append(grid_input(d, gm, cfg.cube_mm, cfg.depth_clip)), g.centres.append(xy), g.depths.append(z)
+        g.maps.append(gm), g.ks.append(SMALL)
+        frames.append(d), truths.append(c)
+    return g, frames, truths
+
+
+@pytest.fixture(scope="module")
+def trained() -> tuple[CentreDetector, DetectorConfig]:
+    torch.manual_seed(0)
+    torch.set_num_threads(1)
+    cfg = DetectorConfig(cube_mm=CUBE, z_ref_mm=750.0, cube_cells=10.0, width=8, patch=40, steps=300, batch=16, lr=5e-3)
+    rng = np.random.default_rng(0)
+    g, _, _ = grids(rng, 96, cfg)
+    model = CentreNet(cfg.width)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    for step in range(cfg.steps):
+        model.train()
+        x, heat, off, mask = training_batch(g, batch_indices(len(g.inputs), cfg.batch, step, 0), cfg, rng)
+        out = model(x)
+        loss = heat_loss(out[:, 0], heat) + ((out[:, 1:3] - off[:, :, None, None]).abs().sum(1) * mask).sum() / mask.sum().clamp(min=1)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    val, _, _ = grids(np.random.default_rng(1), 32, cfg)
+    v = validate(model, val, cfg)
+    thr = choose_threshold(v["scores"][v["present"]], v["scores"][~v["present"]])
+    cfg = DetectorConfig(**{**cfg.__dict__, "threshold": thr})
+    target = Target("top", CUBE, 0.0, REACH)
+    return CentreDetector(cfg, model.eval(), target), cfg
+
+
+def test_briefly_trained_detector_finds_unseen_bodies_and_rejects_empty_scenes(trained):
+    det, cfg = trained
+    _, frames, truths = grids(np.random.default_rng(2), 24, cfg)
+    errs, false = [], 0
+    for d, c in zip(frames, truths, strict=True):
+        got = det.detect(d, SMALL)
+        if c is None:
+            false += got.found
+            assert got.found or "below the detector's threshold" in got.reason
+        else:
+            assert got.found, got.reason
+            errs.append(np.linalg.norm(got.center[:2] - c[:2]))  # across the ray; depth: the body's top + reach
+    assert false == 0
+    assert np.median(errs) < 12.0 and max(errs) < 40.0  # mm; a grid cell is ~11 mm here
+
+
+def test_background_hides_a_body_that_did_not_move(trained):
+    det, _ = trained
+    d, c = scene(np.random.default_rng(5), True)
+    assert det.detect(d, SMALL).found
+    got = det.detect(d, SMALL, background=d.copy())  # the body is part of the background: nothing moved
+    assert not got.found and "background" in got.reason
+
+
+def test_estimator_finds_a_detector_run_beside_the_pose_run(tmp_path: Path):
+    pose = tmp_path / "mouse" / "seq-fast"
+    pose.mkdir(parents=True)
+    assert find_detector(pose, "auto") is None and find_detector(pose, None) is None
+    (tmp_path / "mouse" / DETECTOR_RUN).mkdir()
+    (tmp_path / "mouse" / DETECTOR_RUN / "config.json").write_text("{}")
+    assert find_detector(pose, "auto") == tmp_path / "mouse" / DETECTOR_RUN
+    assert find_detector(pose, "geometric") is None
+    with pytest.raises(ValueError, match="not a detector run"):
+        find_detector(pose, tmp_path / "nowhere")

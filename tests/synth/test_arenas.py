@@ -1,0 +1,150 @@
+"""Arenas against analytic depths, frames with and without the object, held-out kinds, statuses."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import skeletons
+from synth import arenas
+from synth.arenas import KINDS, STATUS
+from synth.camera import Intrinsics, project
+from synth.generate import shard_rng
+from synth.render import SampleMaker
+from synth.scene import DepthScene
+from synth.settings import Rodent, settings_for
+
+K = Intrinsics(365.5, 365.5, 256.0, 212.0, 512, 424)  # Kinect v2 sized, principal point on a pixel centre
+SMALL = ["crop_px=32", "frames.cameras=[kinect2]"]
+
+
+@pytest.fixture(scope="module")
+def scene() -> DepthScene:
+    return DepthScene(skeletons.load("mouse"))
+
+
+@pytest.mark.parametrize("tilt", [0.0, 8.0])
+def test_open_field_floor_and_wall_tops_are_analytic(scene: DepthScene, tilt: float) -> None:
+    """The floor at the principal point lies at the drawn distance; a wall top lies at the camera-frame
+    depth of its top face (camera height minus wall height when looking straight down), nearer than
+    the floor."""
+    rng = np.random.default_rng(1)
+    r = Rodent(bowl=0.0, slope=0.0, wall_height=(0.25, 0.25), wall_thickness=(0.02, 0.02))
+    arena = arenas.open_square(rng, r, reach=0.05)
+    cam = arenas.camera_pose(rng, arena, (0.8, 0.8), tilt, look=np.zeros(2))
+    assert np.degrees(np.arccos(-cam[2, 2])) == pytest.approx(tilt, abs=tilt / 2 + 1e-6)  # optical axis vs down
+    depth = scene.render(K, None, arenas.transform(arena.shapes, cam), 0.05, 20.0)
+    assert depth[212, 256] == pytest.approx(0.8, abs=1e-4)
+    (x0, y0), (x1, _) = arena.walls[0]  # the first wall's inner face, its top face just outside it
+    top = np.array([(x0 + x1) / 2, y0 - 0.01, 0.25])
+    p = cam[:3, :3] @ top + cam[:3, 3]
+    u, v = np.round(project(K, p)).astype(int)
+    assert depth[v, u] == pytest.approx(p[2], abs=2e-4)
+    if tilt == 0:
+        assert depth[v, u] == pytest.approx(0.8 - 0.25, abs=2e-4)
+    assert depth[v, u] < depth[212, 256] - 0.2
+
+
+def test_every_top_arena_kind_has_room_inside_its_walls() -> None:
+    rng = np.random.default_rng(2)
+    s = settings_for(skeletons.load("mouse"))
+    for kind in arenas.RODENT + arenas.FISH:
+        arena = arenas.top_arena(rng, kind, s.arena.rodent, s.arena.tank, 0.05)
+        assert arena.kind == kind and sum(len(v) for v in arena.shapes.values()) > 4
+        for _ in range(20):
+            xy, heading = arenas.sample_spot(rng, arena)
+            assert arena.inside(xy) and np.isfinite(heading)
+            assert arena.wall_distance(np.array([[*xy, 0.01]])) > 0.012, kind  # maze arms: their middle third
+
+
+def _maker(obj: str, *extra: str) -> SampleMaker:
+    skel = skeletons.load(obj)
+    return SampleMaker(skel, settings_for(skel, [*SMALL, *extra]))
+
+
+def test_absent_frame_differs_from_the_same_frame_with_the_object_only_on_its_pixels() -> None:
+    maker = _maker("mouse", "full_frame=true")
+    rng = shard_rng(0, "absent", 0)
+    arena = maker.new_arena(rng)
+    sensor = maker.sensors[0]
+    draw, extra = maker.compose(rng, sensor, arena, STATUS["ok"])
+    frame = maker.finish(rng, sensor, arena, STATUS["ok"], maker.pose([draw])[0], extra)
+    empty = replace(frame, posed=None, vertices=None, status=STATUS["absent"])
+    with_obj, without = maker.render([frame, empty], full=True)
+    assert with_obj["full_mask"].sum() > 50 and not without["full_mask"].any()
+    changed = np.abs(with_obj["full"] - without["full"]) > 1e-4  # tiles of an atlas differ by float rounding
+    assert np.array_equal(changed, with_obj["full_mask"])
+    samples = _maker("mouse", "full_frame=true", "frames.absent=1.0", "frames.touching=0").samples(shard_rng(0, "absent", 1), 3)
+    for s in samples:
+        assert s["present"] == 0 and s["status"] == STATUS["absent"] and s["object_px"] == 0 and s["fill"] == 0
+        assert np.isnan(s["keypoints"]).all() and not s["visible"].any() and s["full"].any()
+
+
+def test_a_held_out_arena_kind_never_appears() -> None:
+    train = _maker("mouse", "arena.kinds=[open_square, home_cage]", "arena.reuse=2").samples(shard_rng(0, "train", 0), 24)
+    assert {int(s["arena"]) for s in train} == {KINDS.index("open_square"), KINDS.index("home_cage")}
+    test = _maker("mouse", "arena.kinds=[plus_maze, y_maze]", "arena.reuse=2").samples(shard_rng(0, "test", 0), 12)
+    assert {KINDS[int(s["arena"])] for s in test} <= {"plus_maze", "y_maze"}
+
+
+def test_statuses_are_labelled_and_match_the_geometry() -> None:
+    maker = _maker("mouse", "frames.absent=0.25", "frames.partial=0.25", "frames.touching=0.25")
+    samples = maker.samples(shard_rng(0, "status", 0), 40)
+    status = np.array([int(s["status"]) for s in samples])
+    assert set(status) == set(STATUS.values())
+    for s in samples:
+        k = Intrinsics.from_array(s["frame_intrinsics"])
+        if s["status"] == STATUS["absent"]:
+            continue
+        uv = s["uv_frame"]
+        outside = (uv < -0.5).any(1) | (uv[:, 0] > k.width - 0.5) | (uv[:, 1] > k.height - 0.5)
+        assert outside.any() == (s["status"] == STATUS["partial"])
+        assert s["visible"].any() and s["present"] == 1
+
+
+def test_touching_puts_the_object_against_a_wall() -> None:
+    maker = _maker("mouse", "arena.kinds=[open_square, operant]")
+    rng = shard_rng(0, "touch", 0)
+    for _ in range(6):
+        arena = maker.new_arena(rng)
+        sensor = maker.sensors[0]
+        draw, extra = maker.compose(rng, sensor, arena, STATUS["touching"])
+        p, verts = maker.settle(rng, maker.pose([draw])[0], extra[1], extra[2])
+        cam = extra[1].cam
+        pts = np.linalg.solve(cam[:3, :3], (verts - cam[:3, 3]).T).T  # back into the arena frame
+        assert arena.wall_distance(pts) < 0.004
+        above = pts[:, 2] - arena.floor.height(pts[:, :2])
+        assert above.min() == pytest.approx(0.0, abs=0.005)  # and on the floor (bowls: its tangent plane)
+
+
+def test_hand_scenes_put_the_hand_nearest_and_things_behind() -> None:
+    samples = _maker("hand", "full_frame=true", "frames.touching=0.0").samples(shard_rng(0, "hand", 0), 4)
+    for s in samples:
+        assert KINDS[int(s["arena"])] in ("desk", "room") and s["present"] == 1
+        full = s["full"].astype(float)
+        assert (full > 0).mean() > 0.3  # table, body, walls fill the frame
+        assert s["object_px"] > 100
+
+
+def test_training_crops_are_crops_of_the_full_frame() -> None:
+    """The region-of-interest render (shifted intrinsics) holds the arena around the object exactly
+    as cropping the full frame does, so crops look like the full frames' crops."""
+    import cv2
+
+    from synth.camera import crop_from_frame
+
+    maker = _maker("mouse", "full_frame=true", "crop_px=64")
+    rng = shard_rng(0, "crop", 0)
+    arena = maker.new_arena(rng)
+    for status in (STATUS["ok"], STATUS["touching"]):
+        draw, extra = maker.compose(rng, maker.sensors[0], arena, status)
+        frame = maker.finish(rng, maker.sensors[0], arena, status, maker.pose([draw])[0], extra)
+        r = maker.render([frame], full=True)[0]
+        box, _ = maker.crop_of(frame)
+        cut = crop_from_frame(r["full"], frame.sensor.k, box, 64)
+        edges = cv2.dilate((cv2.morphologyEx(r["crop"], cv2.MORPH_GRADIENT, np.ones((3, 3))) > 0.005).astype(np.uint8),
+                           np.ones((3, 3))) > 0
+        same = np.abs(r["crop"] - cut) < 1e-3
+        assert same[~edges].mean() > 0.99 and (r["crop"] > 0).mean() > 0.9  # the arena fills the crop
