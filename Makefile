@@ -72,18 +72,19 @@ render: $(STAMP)
 	@test -n "$(URDF)" || { echo "usage: make render URDF=path/to/robot.urdf [N=16]"; exit 2; }
 	$(PY) -m synth render $(URDF) $(PKG) --n $(N)
 
-# Pose through a short rendered recording (the object leaves for a while), written as .npy and as a
-# RealSense-layout .bag (its own intrinsics): reports/<name>/track/{npy,bag}/recording.{h5,csv,mp4} + recording_summary.png.
-# RUN defaults to runs/<name>/para-fast, trained first (synth small + train) when it is missing.
+# Pose through a short recording: one synth sequence (a lab arena, the object walking, turning, leaving for
+# a stretch; a controlled walk for skeletons without an arena), written as .npy and as a RealSense .bag:
+# reports/<name>/track/{npy,bag}/recording.{h5,csv,mp4} + recording_summary.png.
+# RUN defaults to runs/<name>/seq-fast, else para-fast, trained first (synth small + train para) when neither exists.
 RUN    ?=
-TRACK_FRAMES ?= 120
+TRACK_FRAMES ?= 150
 track: $(STAMP)
 	@name=$$($(PY) -c "import sys, skeletons; print(skeletons.load(sys.argv[1], package_dirs=tuple(sys.argv[2:])).name)" $(SKEL) $(PACKAGE_DIR)) || exit 1; \
-	run=$(if $(RUN),$(RUN),runs/$$name/para-fast); out=reports/$$name/track; \
-	if [ ! -f $$run/meta.json ]; then \
+	run=$(if $(RUN),$(RUN),$$(ls -d runs/$$name/seq-fast runs/$$name/para-fast 2>/dev/null | head -1)); out=reports/$$name/track; \
+	if [ -z "$$run" ] || [ ! -f $$run/meta.json ]; then \
 	  test -z "$(RUN)" || { echo "RUN=$(RUN): no trained run there"; exit 2; }; \
 	  $(PY) -m synth all --object $(SKEL) $(PKG) --size small --workers $(WORKERS) && \
-	  $(PY) -m train --object $(SKEL) $(PKG) --method para --preset fast || exit 1; fi; \
+	  $(PY) -m train --object $(SKEL) $(PKG) --method para --preset fast || exit 1; run=runs/$$name/para-fast; fi; \
 	$(PY) -m infer.readers.synthetic $$out/input --object $(SKEL) $(PKG) --frames $(TRACK_FRAMES) \
 	  --absent $$(( $(TRACK_FRAMES) / 2 )),$$(( $(TRACK_FRAMES) * 2 / 3 )) --formats npy,bag && \
 	$(PY) -m infer track $$out/input/recording.npy --run $$run --intrinsics $$(cat $$out/input/intrinsics.txt) --out $$out/npy && \

@@ -32,7 +32,7 @@ BEGIN, END = "<!-- fullframe:begin -->", "<!-- fullframe:end -->"
 FAST = ["seq.ablation=false"]  # the roll-in ablation belongs to the paper table, not here
 
 
-def plan(obj: str, size: str, data: Path, runs: Path, workers: int, seq_steps: int) -> list[Step]:
+def plan(obj: str, size: str, data: Path, runs: Path, workers: int, seq_steps: int, para_steps: int | None = None) -> list[Step]:
     """The user's commands: synth (mouse: mazes held out, plus a maze-only test split), train para, seq."""
     kinds = [f"arena.kinds=[{','.join(MOUSE_TRAIN_KINDS)}]"] if obj == "mouse" else []
     steps = [Step(f"{obj}: synth", ["-m", "synth", "all", "--object", obj, "--size", size, "--root", str(data),
@@ -44,7 +44,8 @@ def plan(obj: str, size: str, data: Path, runs: Path, workers: int, seq_steps: i
                                                           "frames.absent=0.1", f"arena.kinds=[{','.join(MAZES)}]"]))
     where = [f"data={data}", f"runs={runs}"]
     steps += [Step(f"{obj}: train {m}", ["-m", "train", "--object", obj, "--method", m, "--preset", "fast", "--quiet", *where,
-                                         *FAST, *([f"seq.steps={seq_steps}"] if m == "seq" else [])]) for m in ("para", "seq")]
+                                         *FAST, *([f"seq.steps={seq_steps}"] if m == "seq" else []),
+                                         *([f"steps={para_steps}"] if para_steps else [])]) for m in ("para", "seq")]
     return steps
 
 
@@ -268,6 +269,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("RESULTS.md"))
     ap.add_argument("--seq-steps", type=int, default=1000, help="steps per seq stage (the fast preset's 2000-2500 cost 12 min on the hand)")
+    ap.add_argument("--para-steps", type=int, help="para's training steps (default: the fast preset's 6000)")
     ap.add_argument("--resume", action="store_true", help="reuse finished steps (results/fullframe/steps.json)")
     ap.add_argument("--measure-only", action="store_true", help="only the measurements, on runs already trained")
     args = ap.parse_args(argv)
@@ -275,7 +277,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     started, sha = time.strftime("%Y-%m-%d %H:%M %Z"), commit()
     done = load_done(args.results) if args.resume else {}
     for obj in args.objects:
-        for step in [] if args.measure_only else plan(obj, args.size, args.data, args.runs, args.workers, args.seq_steps):
+        for step in [] if args.measure_only else plan(obj, args.size, args.data, args.runs, args.workers, args.seq_steps, args.para_steps):
             old = done.get(step.name)
             if old is not None and old.argv == step.argv:
                 print(f"== {step.name}: done by the invocation of {old.started} ({old.seconds:.0f} s)", flush=True)

@@ -10,6 +10,7 @@ quarter cube): whatever does not move cannot be the peak.
 
 from __future__ import annotations
 
+import warnings
 import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +25,7 @@ from train.detector import OUT_STRIDE, CentreNet, DetectorConfig, GridMap, decod
 
 WINDOW_CELLS = 0.5  # the depth at a peak: over frame pixels within this many grid cells of it
 NEAR_QUANTILE = 25  # ... this percentile of their depths (the body, not the floor beside it)
+MAX_GRAPHS = 8  # grid shapes (one per camera) kept traced and frozen; others run eagerly
 
 
 def centre_from_peak(depth_mm: np.ndarray, k: Intrinsics, uv: np.ndarray, radius_px: float,
@@ -52,6 +54,7 @@ class CentreDetector:
     target: Target
     run: Path | None = None
     _bg: tuple[weakref.ref, Intrinsics, np.ndarray] | None = field(default=None, repr=False)
+    _graphs: dict[tuple[int, ...], torch.jit.ScriptModule] = field(default_factory=dict, repr=False)
 
     @classmethod
     def load(cls, run: str | Path, target: Target) -> CentreDetector:
@@ -64,8 +67,18 @@ class CentreDetector:
     def heatmap(self, depth_mm: np.ndarray, k: Intrinsics) -> tuple[torch.Tensor, GridMap]:
         """The network output (3, H', W') on a frame (H, W) mm, and the frame's grid map."""
         gm = GridMap.of(k, self.cfg.grid_focal)
-        x = grid_input(depth_mm, gm, self.cfg.cube_mm, self.cfg.depth_clip)
-        return self.model(pad4(torch.from_numpy(x)[None]))[0], gm
+        x = pad4(torch.from_numpy(grid_input(depth_mm, gm, self.cfg.cube_mm, self.cfg.depth_clip, self.cfg.window, self.cfg.local))[None])
+        return self.graph(x)(x)[0], gm
+
+    def graph(self, x: torch.Tensor) -> torch.nn.Module:
+        """The network traced and frozen (batch norm folded) for this input shape: the same ops,
+        about 1.5x faster at batch 1 on a CPU."""
+        key = tuple(x.shape)
+        if key not in self._graphs and len(self._graphs) < MAX_GRAPHS:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # torch.jit's deprecation notices; the estimator traces alike
+                self._graphs[key] = torch.jit.optimize_for_inference(torch.jit.trace(self.model, (x,)))
+        return self._graphs.get(key, self.model)
 
     def moving(self, depth_mm: np.ndarray, background: np.ndarray, k: Intrinsics, gm: GridMap, shape: tuple[int, int]) -> torch.Tensor:
         """Output cells (H', W') where the frame is nearer than ``background`` by more than the noise,

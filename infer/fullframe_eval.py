@@ -113,8 +113,12 @@ def evaluate_full_frames(est: PoseEstimator, folder: str | Path, modes: tuple[st
     return out
 
 
-def _detection_record(detect: Callable[[np.ndarray, Intrinsics, np.ndarray | None], Detection], s: dict[str, np.ndarray],
-                      k: Intrinsics, bg: np.ndarray | None, refine: Callable[[np.ndarray, Intrinsics, np.ndarray], np.ndarray] | None) -> dict[str, Any]:
+Detector = Callable[[np.ndarray, Intrinsics, np.ndarray | None], Detection]  # (frame mm, intrinsics, background) -> Detection
+Refiner = Callable[[np.ndarray, Intrinsics, np.ndarray], np.ndarray]  # (frame mm, intrinsics, centre) -> centre
+
+
+def _detection_record(detect: Detector, s: dict[str, np.ndarray], k: Intrinsics, bg: np.ndarray | None,
+                      refine: Refiner | None) -> dict[str, Any]:
     d = s["full"].astype(np.float32)  # as the estimator's check_depth hands frames on
     t0 = time.perf_counter()
     det = detect(d, k, bg)
@@ -154,10 +158,8 @@ def summarise_detection(records: list[dict[str, Any]], cube_mm: float) -> dict[s
     }
 
 
-def evaluate_detection(detect: Callable[[np.ndarray, Intrinsics, np.ndarray | None], Detection], folder: str | Path,
-                       cube_mm: float, modes: tuple[str, ...] = ("none",), limit: int | None = None,
-                       refine: Callable[[np.ndarray, Intrinsics, np.ndarray], np.ndarray] | None = None,
-                       warmup: int = 2) -> dict[str, Any]:
+def evaluate_detection(detect: Detector, folder: str | Path, cube_mm: float, modes: tuple[str, ...] = ("none",),
+                       limit: int | None = None, refine: Refiner | None = None, warmup: int = 2) -> dict[str, Any]:
     """Detection alone (no pose run needed) on a full-frame split, per background mode: the
     :func:`summarise_detection` figures of ``detect(frame (H, W) float32 mm, intrinsics, background or
     None) -> Detection``; ``refine(frame, intrinsics, centre) -> centre`` is the estimator's first

@@ -99,7 +99,12 @@ def cmd_all(argv: Sequence[str]) -> int:
                             ("sequences", count * frames, [f"sequence.frames={frames}", f"shard_size={frames}"])):
         extra = [f"shard_size={min(1000, max(50, -(-n // 8)))}", *extra]  # from n alone: same bytes for any --workers
         out = args.root / name / split
-        generate(_job(args.object, split, n, out, args, extra), args.workers, None, not args.quiet)
+        job = _job(args.object, split, n, out, args, extra)
+        if split == "sequences" and job.settings.background.kind != "arena":
+            print(f"{out}: skipped: sequences move in an arena, and {name} has background.kind="
+                  f"{job.settings.background.kind} (set synth.background.kind: arena in its sidecar)")
+            continue
+        generate(job, args.workers, None, not args.quiet)
         write_preview(out, out / "preview.png")
         if split in ("test_full", "sequences"):
             write_full_preview(out, out / "preview_full.png")

@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 from torch import nn
@@ -50,7 +51,7 @@ class DetectorConfig:
     view: str = "top"
     cube_cells: float = 14.0  # cells the cube spans at z_ref_mm
     z_ref_mm: float = 750.0  # the training frames' median object depth (set by train())
-    depth_clip: float = 4.0  # normalised depth is clipped to +-this (cube units)
+    depth_clip: float = 8.0  # normalised depth is clipped to +-this (cube units)
     width: int = 16  # channels of the stride-2 stage (half at stride 1, twice at stride 4)
     sigma: float = 0.08  # heatmap Gaussian's sigma as a fraction of the cube's size on the grid
     patch: int = 64  # training crops of the grid, cells, a multiple of 4 (inference: the whole grid)
@@ -60,6 +61,13 @@ class DetectorConfig:
     weight_decay: float = 0.0
     seed: int = 0
     threshold: float = 0.5  # presence below this: absent (chosen on the validation split)
+    local: str = "farthest"  # the second input channel (grid_input): "farthest" or "closing"
+    shift: tuple[float, float] = (-0.1, 0.1)  # training: the first channel shifted by this much (cube units)
+
+    @property
+    def window(self) -> int:
+        """The local-depth channel's window (cells, odd): about the cube at ``z_ref_mm``."""
+        return int(self.cube_cells) // 2 * 2 + 1
 
     @property
     def grid_focal(self) -> float:
@@ -77,7 +85,8 @@ def config_for(obj: str, overrides: Sequence[str] = ()) -> DetectorConfig:
     for key, value in parse_overrides(list(overrides)).items():
         if key not in fields:
             raise ValueError(f"detector setting {key!r}: unknown; expected one of {', '.join(fields)}")
-        raw[key] = type(getattr(DetectorConfig(), key))(value)
+        default = getattr(DetectorConfig(), key)
+        raw[key] = tuple(float(v) for v in value) if isinstance(default, tuple) else type(default)(value)
     return DetectorConfig(**raw)
 
 
@@ -113,14 +122,28 @@ class GridMap:
         return (np.asarray(xy, np.float64) + 0.5) * np.array([self.sx, self.sy]) - 0.5
 
 
-def grid_input(depth_mm: np.ndarray, gm: GridMap, cube_mm: float, clip: float) -> np.ndarray:
-    """The network input (2, h, w) float32 of a frame (H, W) mm: depth minus the frame's median
-    valid depth in cube units, clipped to +-``clip`` (0 where invalid), and the valid mask."""
+def grid_input(depth_mm: np.ndarray, gm: GridMap, cube_mm: float, clip: float, window: int,
+               local: str = "farthest") -> np.ndarray:
+    """The network input (3, h, w) float32 of a frame (H, W) mm, in cube units, 0 where invalid:
+    depth minus the frame's median valid depth, clipped to +-``clip``; how far a pixel stands out
+    of what lies around it, clipped to [-``clip``, 0]: ``local`` "farthest": depth minus the
+    farthest valid depth within ``window`` cells (a grey dilation), "closing": minus the grey
+    closing of the depth by a disk of ``window`` // 3 cells (the surface a body narrower than the
+    disk stands on: a maze arm, not the lab floor beside it); the valid mask."""
     d = depth_mm[gm.rows[:, None], gm.cols[None, :]].astype(np.float32)
     valid = (d > DEPTH_RANGE_MM[0]) & (d < DEPTH_RANGE_MM[1])
+    d = np.where(valid, d, 0).astype(np.float32)
     med = float(np.median(d[valid])) if valid.any() else 0.0
-    rel = np.where(valid, np.clip((d - med) / cube_mm, -clip, clip), 0).astype(np.float32)
-    return np.stack([rel, valid.astype(np.float32)])
+    rel = np.where(valid, np.clip((d - med) / cube_mm, -clip, clip), 0)
+    if local == "closing":
+        r = max(1, window // 6)
+        far = cv2.morphologyEx(d, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    elif local == "farthest":
+        far = cv2.dilate(d, cv2.getStructuringElement(cv2.MORPH_RECT, (window, window)))
+    else:
+        raise ValueError(f"local={local!r}: expected 'farthest' or 'closing'")
+    out = np.where(valid & (far > 0), np.clip((d - far) / cube_mm, -clip, 0), 0)
+    return np.stack([rel, out, valid]).astype(np.float32)
 
 
 def centre_target(xy: np.ndarray | None, h: int, w: int, sigma: float) -> tuple[np.ndarray, np.ndarray, tuple[int, int] | None]:
@@ -151,7 +174,7 @@ def _conv(cin: int, cout: int, stride: int = 1, dilation: int = 1) -> nn.Sequent
 
 
 class CentreNet(nn.Module):
-    """(B, 2, H, W) grid input (H, W multiples of 4) -> (B, 3, H/2, W/2) at :data:`OUT_STRIDE`:
+    """(B, 3, H, W) grid input (H, W multiples of 4) -> (B, 3, H/2, W/2) at :data:`OUT_STRIDE`:
     heatmap logit, offset x, y (output cells). Stride 1, 2 and 4 stages (the last dilated: a
     receptive field of several cubes, so walls and the floor around a blob count), the stride-4
     features upsampled onto the stride-2 ones."""
@@ -159,7 +182,7 @@ class CentreNet(nn.Module):
     def __init__(self, width: int = 16):
         super().__init__()
         c1, c2, c3 = max(4, width // 2), width, 2 * width
-        self.s1 = _conv(2, c1)
+        self.s1 = _conv(3, c1)
         self.s2 = nn.Sequential(_conv(c1, c2, 2), _conv(c2, c2))
         self.s3 = nn.Sequential(_conv(c2, c3, 2), _conv(c3, c3), _conv(c3, c3, dilation=2), _conv(c3, c3, dilation=4))
         self.up, self.mix = nn.Conv2d(c3, c2, 1), _conv(c2, c2)
@@ -193,7 +216,7 @@ def heat_loss(logit: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 @dataclass
 class Grids:
-    """A split as grids: inputs (2, h, w) per frame, the centre's grid point (2,) or None, its
+    """A split as grids: inputs (3, h, w) per frame, the centre's grid point (2,) or None, its
     depth (mm), and the frame's map and intrinsics."""
 
     inputs: list[np.ndarray]
@@ -215,11 +238,21 @@ def load_grids(folder: Path, cfg: DetectorConfig, limit: int | None = None) -> G
         k = Intrinsics.from_array(s["frame_intrinsics"])
         gm = GridMap.of(k, cfg.grid_focal)
         xy, z = sample_centre(s, k, gm)
-        g.inputs.append(grid_input(s["full"], gm, cfg.cube_mm, cfg.depth_clip))
+        g.inputs.append(grid_input(s["full"], gm, cfg.cube_mm, cfg.depth_clip, cfg.window, cfg.local))
         g.centres.append(xy)
         g.depths.append(z)
         g.maps.append(gm)
         g.ks.append(k)
+    return g
+
+
+def load_splits(root: Path, names: str, cfg: DetectorConfig) -> Grids:
+    """:func:`load_grids` of the comma-separated split ``names`` under ``root``, concatenated."""
+    g = Grids([], [], [], [], [])
+    for name in names.split(","):
+        part = load_grids(root / name, cfg)
+        for f in dataclasses.fields(Grids):
+            getattr(g, f.name).extend(getattr(part, f.name))
     return g
 
 
@@ -229,9 +262,10 @@ def sigma_cells(cfg: DetectorConfig, z_mm: float) -> float:
 
 
 def training_batch(g: Grids, idx: np.ndarray, cfg: DetectorConfig, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
-    """(inputs (B, 2, P, P), heatmaps (B, P, P), offsets (B, 2), peak mask (B, P, P)) of random
+    """(inputs (B, 3, P, P), heatmaps (B, P, P), offsets (B, 2), peak mask (B, P, P)) of random
     ``patch``-cell crops (zero-padded; containing the centre 4 times in 5) with random flips and
-    (top view) transposes; the depth shifted by up to 0.1 cube (the median moves between frames).
+    (top view) transposes; the first channel shifted by ``cfg.shift`` (the median moves between
+    frames; an arena raised above the lab floor lies far nearer than the median).
     Targets are at the output's resolution (``patch / OUT_STRIDE`` cells)."""
     p, q = cfg.patch, cfg.patch // OUT_STRIDE
     xs, hs, offs, masks = [], [], [], []
@@ -244,11 +278,11 @@ def training_batch(g: Grids, idx: np.ndarray, cfg: DetectorConfig, rng: np.rando
         if c is not None and rng.random() < 0.8:  # keep the centre inside, at least 4 cells from the edge
             lo_x = int(np.clip(lo_x, np.ceil(cx) + 4 - p, np.floor(cx) - 4))
             lo_y = int(np.clip(lo_y, np.ceil(cy) + 4 - p, np.floor(cy) - 4))
-        img = np.zeros((2, p, p), np.float32)
+        img = np.zeros((x.shape[0], p, p), np.float32)
         sx0, sy0 = max(lo_x, 0), max(lo_y, 0)
         sx1, sy1 = min(lo_x + p, w), min(lo_y + p, h)
         img[:, sy0 - lo_y : sy1 - lo_y, sx0 - lo_x : sx1 - lo_x] = x[:, sy0:sy1, sx0:sx1]
-        img[0] += np.float32(rng.uniform(-0.1, 0.1)) * img[1]
+        img[0] += np.float32(rng.uniform(*cfg.shift)) * img[-1]
         local = None
         if c is not None:
             local = np.array([cx - lo_x, cy - lo_y])
@@ -292,7 +326,7 @@ def decode(out: torch.Tensor, h: int, w: int) -> tuple[float, np.ndarray]:
 
 @torch.no_grad()
 def predict(model: nn.Module, x: np.ndarray) -> tuple[float, np.ndarray]:
-    """decode() of the model on one grid input (2, h, w)."""
+    """decode() of the model on one grid input (3, h, w)."""
     h, w = x.shape[1:]
     return decode(model(pad4(torch.from_numpy(x)[None]))[0], h, w)
 
@@ -310,7 +344,7 @@ def validate(model: nn.Module, g: Grids, cfg: DetectorConfig) -> dict:
     """Scores and centre errors (px, mm at the true depth) on a split; found = score >= threshold."""
     model.eval()
     scores, err_px = [], []
-    for x, c, gm, z, k in zip(g.inputs, g.centres, g.maps, g.depths, g.ks, strict=True):
+    for x, c, gm in zip(g.inputs, g.centres, g.maps, strict=True):
         score, xy = predict(model, x)
         scores.append(score)
         err_px.append(np.nan if c is None else float(np.linalg.norm(gm.to_frame(xy) - gm.to_frame(c))))
@@ -336,15 +370,15 @@ def summary(v: dict, threshold: float, depths: list[float], ks: list[Intrinsics]
 
 def train(cfg: DetectorConfig, data: Path, runs: Path, train_split: str = "detect_train", val_split: str = "detect_val",
           progress: bool = True) -> Path:
-    """Train on ``data/<object>/<train_split>``, choose the threshold on ``val_split``, write the run."""
+    """Train on ``data/<object>/<train_split>``, choose the threshold on ``val_split`` (each may name
+    several splits, comma-separated), write the run."""
     torch.manual_seed(cfg.seed)
     root = Path(data) / cfg.object
-    probe = Split(root / train_split)
+    probe = Split(root / train_split.split(",")[0])
     kp = np.concatenate([a["keypoints"][a["present"].astype(bool)] for a in probe.arrays]) if "present" in probe.keys else None
     if kp is not None and len(kp):
         cfg = dataclasses.replace(cfg, z_ref_mm=float(np.median(kp.mean(1)[:, 2])))
-    g = load_grids(root / train_split, cfg)
-    val = load_grids(root / val_split, cfg)
+    g, val = load_splits(root, train_split, cfg), load_splits(root, val_split, cfg)
     model = CentreNet(cfg.width)
     opt, sched = optimizer(model.parameters(), cfg, cfg.steps)
     rng = np.random.default_rng(cfg.seed)
@@ -385,9 +419,13 @@ def load_detector(folder: str | Path) -> tuple[DetectorConfig, CentreNet]:
     known = {f.name for f in dataclasses.fields(DetectorConfig)}
     if "cube_cells" not in raw or set(raw) - known:
         raise RunError(f"{path}: not a detector config (keys {sorted(set(raw) - known)[:3]} unknown or cube_cells missing)")
-    cfg = DetectorConfig(**raw)
+    cfg = DetectorConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
     model = CentreNet(cfg.width)
-    load_weights(model, folder)
+    try:
+        load_weights(model, folder)
+    except RuntimeError as e:  # tensor shapes of another version of the network
+        raise RunError(f"{folder}: weights do not fit this version's detector network ({str(e).splitlines()[-1].strip()}); "
+                       "train it again") from None
     return cfg, model.eval()
 
 
@@ -397,8 +435,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, required=True, help="folder holding <object>/detect_train and detect_val")
     ap.add_argument("--runs", type=Path, required=True)
     ap.add_argument("--steps", type=int)
-    ap.add_argument("--train-split", default="detect_train")
-    ap.add_argument("--val-split", default="detect_val")
+    ap.add_argument("--train-split", default="detect_train", help="split(s) under DIR/<object>/, comma-separated")
+    ap.add_argument("--val-split", default="detect_val", help="split(s) choosing the presence threshold")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1: 2 spin against a busy core)")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("overrides", nargs="*", help="detector settings, e.g. width=24 patch=64")

@@ -1,9 +1,8 @@
-"""A short rendered recording with ground truth: one scene (floor, walls), the object walking
-straight ahead with a swinging heading, optionally absent for a stretch of frames.
-
-The input of ``make track`` and of the tracker's tests; synth's full-frame samples are independent
-draws (a new scene each), not a recording. Renders with synth's own scene, camera and noise model.
-``python -m infer.readers.synthetic OUT --object mouse --frames 60 --formats npy,png``.
+"""A short recording with ground truth, written in the readers' formats: one synth sequence (a lab
+arena, the object walking, turning, rearing, leaving for a stretch; the input of ``make track``), a
+sequence of a rendered sequences split (``--from-split``), or a controlled walk (straight ahead,
+heading swinging, absent for given frames: the tracker's tests, and skeletons without an arena).
+``python -m infer.readers.synthetic OUT --object mouse --frames 150 --formats npy,bag``.
 """
 
 from __future__ import annotations
@@ -80,6 +79,43 @@ def render_sequence(obj: str = "mouse", n: int = 60, seed: int = 0, absent: tupl
     return SyntheticRecording(np.stack(frames), np.stack(kps).astype(np.float32), np.arange(n) / fps, k, present)
 
 
+def lab_sequence(obj: str, n: int, seed: int = 0, package_dirs: tuple[str, ...] = ()) -> SyntheticRecording | None:
+    """``n`` frames of one synth sequence (synth.sequence: a lab arena, the object walking, turning,
+    leaving for a stretch), or None when the skeleton's settings have no arena to move in."""
+    import skeletons
+    from synth.render import SampleMaker
+    from synth.sequence import sequences
+    from synth.settings import settings_for
+
+    skel = skeletons.load(obj, package_dirs=package_dirs)
+    settings = settings_for(skel, [f"sequence.frames={n}", "sequence.absent=1.0"])
+    if settings.background.kind != "arena":
+        return None
+    samples = sequences(SampleMaker(skel, settings), np.random.default_rng(seed), n)
+    b = {k: np.stack([x[k] for x in samples]) for k in ("full", "keypoints", "present", "frame_intrinsics")}
+    return SyntheticRecording(b["full"], b["keypoints"].astype(np.float32), np.arange(n) / settings.sequence.fps,
+                              Intrinsics.from_array(b["frame_intrinsics"][0]), b["present"].astype(bool))
+
+
+def from_split(folder: Path, sequence: int = 0) -> SyntheticRecording:
+    """Sequence number ``sequence`` of a synth split rendered with ``sequence.frames=N`` (an arena, the
+    object walking, turning, rearing, leaving for a stretch) as a recording with its ground truth."""
+    from synth.shards import Split
+
+    split = Split(folder)
+    if "sequence" not in split.keys:
+        raise ValueError(f"{folder}: not a sequences split; render one with python -m synth ... sequence.frames=N")
+    ids = split.batch(np.arange(len(split)), keys=("sequence",))["sequence"]
+    wanted = np.unique(ids)
+    if not 0 <= sequence < len(wanted):
+        raise ValueError(f"{folder}: sequence {sequence}: the split has sequences 0..{len(wanted) - 1}")
+    idx = np.flatnonzero(ids == wanted[sequence])
+    b = split.batch(idx, keys=("full", "keypoints", "present", "frame_intrinsics"))
+    fps = float(split.manifest["settings"]["sequence"]["fps"])
+    return SyntheticRecording(b["full"], b["keypoints"].astype(np.float32), np.arange(len(idx)) / fps,
+                              Intrinsics.from_array(b["frame_intrinsics"][0]), b["present"].astype(bool))
+
+
 def write_formats(rec: SyntheticRecording, out: Path, formats: Sequence[str]) -> list[Path]:
     """Write ``rec`` in each format (npy, npz, png, tiff, dat, ffv1, bag) under ``out``; the ground
     truth beside them as ``truth.npz``, the intrinsics as ``intrinsics.txt`` (fx,fy,cx,cy)."""
@@ -112,13 +148,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("out", type=Path)
     ap.add_argument("--object", default="mouse", help="mouse, fish, hand or a URDF")
     ap.add_argument("--package-dir", action="append", default=[], help="folder holding the URDF's package:// packages")
+    ap.add_argument("--from-split", type=Path, help="a synth sequences split: write its first sequence")
+    ap.add_argument("--walk", action="store_true", help="the controlled walk even when the skeleton has an arena")
     ap.add_argument("--frames", type=int, default=60)
-    ap.add_argument("--absent", default="", help="A,B: the object is out of view for frames A <= t < B")
+    ap.add_argument("--absent", default="", help="the walk: the object is out of view for frames A <= t < B (A,B)")
     ap.add_argument("--formats", default="npy,png")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     absent = tuple(int(v) for v in args.absent.split(",")) if args.absent else None
-    rec = render_sequence(args.object, args.frames, args.seed, absent, package_dirs=tuple(args.package_dir))
+    if args.from_split:
+        rec = from_split(args.from_split)
+    else:
+        rec = None if args.walk else lab_sequence(args.object, args.frames, args.seed, tuple(args.package_dir))
+        if rec is None:  # no arena (a custom URDF without one): the controlled walk
+            rec = render_sequence(args.object, args.frames, args.seed, absent, package_dirs=tuple(args.package_dir))
     for path in write_formats(rec, args.out, args.formats.split(",")):
         print(path)
     return 0

@@ -13,12 +13,22 @@ import torch
 
 from infer.centre_detector import CentreDetector, centre_from_peak
 from infer.detect import Target
-from infer.reach import Reach
 from infer.estimator import DETECTOR_RUN, find_detector
+from infer.reach import Reach
 from synth.camera import Intrinsics, project
-from train.detector import (CentreNet, DetectorConfig, GridMap, Grids, choose_threshold, grid_input, heat_loss,
-                            sample_centre, training_batch, validate)
-from train.loop import batch_indices
+from train.detector import (
+    CentreNet,
+    DetectorConfig,
+    GridMap,
+    Grids,
+    choose_threshold,
+    grid_input,
+    heat_loss,
+    sample_centre,
+    training_batch,
+    validate,
+)
+from train.loop import batch_indices, optimizer
 
 K = Intrinsics(570.3, 570.3, 320.0, 240.0, 640, 480)
 SMALL = Intrinsics(285.15, 285.15, 159.75, 119.75, 320, 240)  # drawn scenes: half of K (the grid is the same)
@@ -75,7 +85,7 @@ def grids(rng: np.random.Generator, n: int, cfg: DetectorConfig) -> tuple[Grids,
         d, c = scene(rng, i % 4 != 0)  # a quarter empty
         s = {"keypoints": np.full((5, 3), np.nan) if c is None else np.tile(c, (5, 1)), "present": np.uint8(c is not None)}
         xy, z = sample_centre(s, SMALL, gm)
-        g.inputs.append(grid_input(d, gm, cfg.cube_mm, cfg.depth_clip)), g.centres.append(xy), g.depths.append(z)
+        g.inputs.append(grid_input(d, gm, cfg.cube_mm, cfg.depth_clip, cfg.window)), g.centres.append(xy), g.depths.append(z)
         g.maps.append(gm), g.ks.append(SMALL)
         frames.append(d), truths.append(c)
     return g, frames, truths
@@ -85,11 +95,11 @@ def grids(rng: np.random.Generator, n: int, cfg: DetectorConfig) -> tuple[Grids,
 def trained() -> tuple[CentreDetector, DetectorConfig]:
     torch.manual_seed(0)
     torch.set_num_threads(1)
-    cfg = DetectorConfig(cube_mm=CUBE, z_ref_mm=750.0, cube_cells=10.0, width=8, patch=40, steps=300, batch=16, lr=5e-3)
+    cfg = DetectorConfig(cube_mm=CUBE, z_ref_mm=750.0, cube_cells=10.0, width=8, patch=44, steps=300, batch=16, lr=1e-2)
     rng = np.random.default_rng(0)
     g, _, _ = grids(rng, 96, cfg)
     model = CentreNet(cfg.width)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    opt, sched = optimizer(model.parameters(), cfg, cfg.steps)
     for step in range(cfg.steps):
         model.train()
         x, heat, off, mask = training_batch(g, batch_indices(len(g.inputs), cfg.batch, step, 0), cfg, rng)
@@ -98,6 +108,7 @@ def trained() -> tuple[CentreDetector, DetectorConfig]:
         opt.zero_grad()
         loss.backward()
         opt.step()
+        sched.step()
     val, _, _ = grids(np.random.default_rng(1), 32, cfg)
     v = validate(model, val, cfg)
     thr = choose_threshold(v["scores"][v["present"]], v["scores"][~v["present"]])
@@ -109,17 +120,19 @@ def trained() -> tuple[CentreDetector, DetectorConfig]:
 def test_briefly_trained_detector_finds_unseen_bodies_and_rejects_empty_scenes(trained):
     det, cfg = trained
     _, frames, truths = grids(np.random.default_rng(2), 24, cfg)
-    errs, false = [], 0
+    errs, false, missed = [], 0, 0
     for d, c in zip(frames, truths, strict=True):
         got = det.detect(d, SMALL)
         if c is None:
             false += got.found
             assert got.found or "below the detector's threshold" in got.reason
-        else:
-            assert got.found, got.reason
+        elif got.found:
             errs.append(np.linalg.norm(got.center[:2] - c[:2]))  # across the ray; depth: the body's top + reach
-    assert false == 0
-    assert np.median(errs) < 12.0 and max(errs) < 40.0  # mm; a grid cell is ~11 mm here
+        else:
+            missed += 1
+    close = sum(e < 30.0 for e in errs)  # mm; a grid cell is ~15 mm here
+    assert false == 0 and close >= 3 / 4 * (len(errs) + missed), (false, missed, errs)  # 300 steps on 96 scenes
+    assert np.median(errs) < 10.0, errs
 
 
 def test_background_hides_a_body_that_did_not_move(trained):

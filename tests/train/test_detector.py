@@ -7,8 +7,7 @@ import numpy as np
 import torch
 
 from synth.camera import Intrinsics, project
-from train.detector import (OUT_STRIDE, CentreNet, GridMap, centre_target, choose_threshold, decode, grid_input,
-                            pad4, sample_centre)
+from train.detector import OUT_STRIDE, CentreNet, GridMap, centre_target, choose_threshold, decode, grid_input, pad4, sample_centre
 
 K = Intrinsics(570.3, 570.3, 320.0, 240.0, 640, 480)
 
@@ -43,11 +42,16 @@ def test_grid_samples_the_frame_at_a_fixed_focal_length_relative_to_its_median()
         depth = np.full((k.height, k.width), 800.0, np.float32)
         depth[: k.height // 3, : k.width // 4] = 650.0  # a raised block, a third of the rows
         depth[-5:, :] = 0  # missing depth
-        x = grid_input(depth, gm, 150.0, 4.0)
-        assert x.shape == (2, gm.h, gm.w)
-        raised = depth[gm.rows[:, None], gm.cols[None, :]] == 650.0
-        np.testing.assert_allclose(x[0][raised], -1.0, atol=1e-6)  # (650 - 800) / 150
-        assert np.all(x[1][depth[gm.rows[:, None], gm.cols[None, :]] == 0] == 0)
+        x = grid_input(depth, gm, 150.0, 4.0, 5)
+        assert x.shape == (3, gm.h, gm.w)
+        sampled = depth[gm.rows[:, None], gm.cols[None, :]]
+        raised = sampled == 650.0
+        np.testing.assert_allclose(x[0][raised], -1.0, atol=1e-6)  # (650 - 800) / 150: the median is the floor
+        inner = raised & np.roll(raised, 2, 0) & np.roll(raised, -2, 0) & np.roll(raised, 2, 1) & np.roll(raised, -2, 1)
+        edge = raised & ~inner & (np.arange(gm.h)[:, None] > 2) & (np.arange(gm.w)[None, :] > 2)
+        np.testing.assert_allclose(x[1][inner], 0.0, atol=1e-6)  # nothing farther within 2 cells
+        np.testing.assert_allclose(x[1][edge], -1.0, atol=1e-6)  # the floor within 2 cells
+        assert np.all(x[:, sampled == 0] == 0)
 
 
 def test_decode_recovers_the_target_centre_from_a_perfect_output():
@@ -64,7 +68,7 @@ def test_decode_recovers_the_target_centre_from_a_perfect_output():
 
 
 def test_network_output_has_half_the_padded_grid():
-    x = pad4(torch.zeros(1, 2, 59, 79))
+    x = pad4(torch.zeros(1, 3, 59, 79))
     assert x.shape[-2:] == (60, 80)
     assert CentreNet(8).eval()(x).shape == (1, 3, 30, 40)
 
