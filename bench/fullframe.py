@@ -82,7 +82,8 @@ def sequences(split_dir: Path) -> list[dict[str, np.ndarray]]:
     out = []
     for sid in np.unique(ids):
         idx = np.flatnonzero(ids == sid)
-        b = split.batch(idx, keys=("full", "keypoints", "present", "frame_intrinsics"))
+        frames = [split[int(i)] for i in idx]  # one shard each, but shards differ in frame size: no split.batch
+        b = {k: np.stack([f[k] for f in frames]) for k in ("full", "keypoints", "present", "frame_intrinsics")}
         out.append({"frames": b["full"], "truth": b["keypoints"].astype(np.float64), "present": b["present"].astype(bool),
                     "intrinsics": b["frame_intrinsics"][0]})
     return out
@@ -169,9 +170,11 @@ def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
     for method in ("para", "seq"):
         run = runs / obj / f"{method}-fast"
         crop = crop_error(run, root / "test")
-        entry = {"crop": crop, "full_frames": full_frame_figures(run, root / "test_full", crop["keypoints"], ("none", "sample"))}
+        entry = {"crop": crop, "full_frames": full_frame_figures(run, root / "test_full", crop["keypoints"], ("none",)),
+                 # single frames of recordings: without, and with the recording's own background (its median)
+                 "sequence_frames": full_frame_figures(run, root / "sequences", crop["keypoints"], ("none", "sequence"))}
         if obj == "mouse":
-            entry["held_out_mazes"] = full_frame_figures(run, root / "test_full_mazes", crop["keypoints"], ("none", "sample"))
+            entry["held_out_mazes"] = full_frame_figures(run, root / "test_full_mazes", crop["keypoints"], ("none",))
         if method == "seq":
             entry["tracking"] = tracking(run, root / "sequences", crop["keypoints"])
         res[method] = entry
@@ -200,7 +203,7 @@ def full_frame_table(all_res: dict[str, dict[str, Any]], key: str) -> list[str]:
             if key not in entry:
                 continue
             crop = entry["crop"]["mean_mm"]
-            for mode, label in (("none", "none"), ("sample", "empty scene")):
+            for mode, label in (("none", "none"), ("sequence", "the recording's median")):
                 if mode in entry[key]:
                     lines.append(f"| {obj} | {method} | {crop:.2f} | {label} | {_ff_cells(entry[key][mode], crop)} |")
     return lines
@@ -240,8 +243,13 @@ def markdown(all_res: dict[str, dict[str, Any]]) -> str:
              f"`{str(any_res.get('commit'))[:10]}`, on this machine's 2 cores. Data: `synth all --size small` per object (arenas, "
              "cameras, 10% empty frames, 10% partly out of view in test_full; the mouse trained without mazes), para and seq of the "
              "fast preset (seq 1000 steps per stage, no roll-in ablation). Errors over the report's keypoint set (NYU-14 for the hand). "
-             "A mean over found frames always stands beside the found rate.", "",
-             "### Full frames through detection (test_full)", "", *full_frame_table(all_res, "full_frames"), "",
+             "A mean over found frames always stands beside the found rate. The paper tables above were made at `54272df`, "
+             "before the lab arenas (their crops had plain cage, tank and forearm backgrounds); `make paper-table` has not been run "
+             "again since.", "",
+             "### Full frames through detection (test_full: a new arena and camera pose per frame)", "",
+             *full_frame_table(all_res, "full_frames"), "",
+             "### Frames of recordings, one at a time, without and with the recording's background (sequences split)", "",
+             *full_frame_table(all_res, "sequence_frames"), "",
              "### An arena kind held out of training (the mouse on plus and Y mazes)", "", *full_frame_table(all_res, "held_out_mazes"), "",
              "### Tracking the sequences split against per-frame estimation (seq)", "", *tracking_table(all_res), "",
              "### Speed of `infer track` (seq, one sequence repeated, from .npy)", "", *speed_table(all_res), "", END]

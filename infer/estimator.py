@@ -64,22 +64,6 @@ class Estimate:
         return self.keypoints is not None
 
 
-def _facing(pts: np.ndarray, normal: np.ndarray, where: np.ndarray, max_deg: float = 60.0) -> np.ndarray:
-    """The old detector's face-up test on points (h, w, 3), kept for tests/infer/test_infer.py's
-    test_facing_matches_the_cross_product_of_the_surface_tangents; detection now uses
-    :func:`infer.detect.facing` (from depth alone, tested in tests/infer/test_detect.py)."""
-    h, w = where.shape
-    v, u = np.nonzero(where)
-    u0, u1, v0, v1 = np.maximum(u - 1, 0), np.minimum(u + 1, w - 1), np.maximum(v - 1, 0), np.minimum(v + 1, h - 1)
-    a = (pts[v, u1] - pts[v, u0]) / (u1 - u0)[:, None]
-    b = (pts[v1, u] - pts[v0, u]) / (v1 - v0)[:, None]
-    n = np.cross(a, b)
-    cos = np.abs(n @ normal) / np.maximum(np.linalg.norm(n, axis=-1), 1e-9)
-    out = np.zeros_like(where)
-    out[v, u] = cos > np.cos(np.radians(max_deg))
-    return out
-
-
 def as_intrinsics(intrinsics: Intrinsics | dict | Sequence[float] | None, shape: tuple[int, int]) -> Intrinsics:
     """Intrinsics from an Intrinsics, a mapping with fx, fy, cx, cy, or (fx, fy, cx, cy); checked."""
     h, w = shape

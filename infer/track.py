@@ -18,7 +18,6 @@ Per chunk of N frames (all steps batched or vectorised over the chunk):
 
 from __future__ import annotations
 
-import inspect
 import time
 from collections import defaultdict
 from collections.abc import Iterator
@@ -30,6 +29,7 @@ import cv2
 import numpy as np
 import torch
 
+from infer.detect import build_background as detect_background
 from infer.estimator import PoseEstimator
 from infer.readers import Recording
 from infer.session import SessionMeta, SessionWriter
@@ -73,26 +73,10 @@ class Timer:
 
 
 def build_background(rec: Recording, n: int = 32) -> np.ndarray:
-    """Per-pixel median (H, W) float32 mm of ``n`` frames spread over the recording (0 where a pixel
-    is mostly a hole): the scene without the moving object, provided it moves. Uses
-    ``infer.detect.build_background`` where the estimator's detection provides it."""
+    """Per-pixel median (H, W) float32 mm of ``n`` frames spread over the recording
+    (:func:`infer.detect.build_background`): the scene without the moving object, provided it moves."""
     idx = np.unique(np.linspace(0, len(rec) - 1, min(n, len(rec))).round().astype(int))
-    frames = np.stack([rec.read(i, i + 1)[0] for i in idx])
-    try:
-        from infer.detect import build_background as detect_background
-    except ImportError:
-        detect_background = median_background
-    return np.asarray(detect_background(frames), np.float32)
-
-
-def median_background(frames: np.ndarray) -> np.ndarray:
-    """Per-pixel median (H, W) of frames (n, H, W) mm, a hole (0) counting as farther than anything:
-    a pixel that is a hole in most frames has no background (0), so whatever appears there is
-    foreground, and sensor dropout elsewhere moves the median by a quantile step only."""
-    f = frames.astype(np.float32)
-    f[f == 0] = np.inf
-    bg = np.median(f, axis=0)
-    return np.where(np.isfinite(bg), bg, 0).astype(np.float32)
+    return np.asarray(detect_background(np.stack([rec.read(i, i + 1)[0] for i in idx])), np.float32)
 
 
 def back_project(k: Intrinsics, u: np.ndarray, v: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -302,8 +286,7 @@ class Tracker:
         weak = self._spaced(weak)
         if not len(weak):
             return
-        kw = {"background": self.bg} if "background" in inspect.signature(self.est.estimate_batch).parameters else {}
-        res = self.est.estimate_batch([frames[i] for i in weak], [self.k] * len(weak), **kw)
+        res = self.est.estimate_batch([frames[i] for i in weak], [self.k] * len(weak), background=self.bg)
         for i, r in zip(weak, res, strict=True):
             if not r.found:
                 continue

@@ -84,6 +84,8 @@ def _one_line(err: ValidationError, cls: type, raw: dict[str, Any], where: str) 
     key = ".".join(loc)
     if first["type"] in ("unexpected_keyword_argument", "extra_forbidden"):
         text = f"unknown key {key!r}; expected one of {_known_keys(cls, loc[:-1])}"
+    elif first["type"] == "value_error":  # a __post_init__ rule: its message names the setting itself
+        text = _expected(first["msg"])
     elif first["type"] == "missing":
         item = str(first["loc"][-1]).isdigit()
         text = f"{key}={_value_at(raw, loc)!r}: expected more items" if item else f"{key}: missing; it has no default"

@@ -44,6 +44,13 @@ def _check_range(name: str, pair: tuple[float, float], strict: bool = True) -> N
         raise ValueError(f"{name}={list(pair)}: expected [lo, hi] with lo {'<' if strict else '<='} hi")
 
 
+def _check_ranges(settings: Any, prefix: str) -> None:
+    """Every (lo, hi) tuple field of a settings dataclass: lo <= hi."""
+    for f in dataclasses.fields(settings):
+        if isinstance(getattr(settings, f.name), tuple):
+            _check_range(f"{prefix}.{f.name}", getattr(settings, f.name), strict=False)
+
+
 @dataclass(frozen=True)
 class PosePrior:
     """Joint values: with probability ``uniform`` uniform within limits, else a Gaussian around
@@ -152,9 +159,7 @@ class Rodent:
     rear_deg: tuple[NonNegativeFloat, NonNegativeFloat] = (25.0, 60.0)
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            if isinstance(getattr(self, f.name), tuple):
-                _check_range(f"arena.rodent.{f.name}", getattr(self, f.name), strict=False)
+        _check_ranges(self, "arena.rodent")
 
 
 @dataclass(frozen=True)
@@ -176,9 +181,7 @@ class Tank:
     clutter: tuple[NonNegativeInt, NonNegativeInt] = (0, 4)
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            if isinstance(getattr(self, f.name), tuple):
-                _check_range(f"arena.tank.{f.name}", getattr(self, f.name), strict=False)
+        _check_ranges(self, "arena.tank")
 
 
 @dataclass(frozen=True)
@@ -196,9 +199,7 @@ class HandScene:
     wall_distance: tuple[PositiveFloat, PositiveFloat] = (1.2, 3.5)  # room: the far wall
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            if isinstance(getattr(self, f.name), tuple):
-                _check_range(f"arena.hand.{f.name}", getattr(self, f.name), strict=False)
+        _check_ranges(self, "arena.hand")
 
 
 @dataclass(frozen=True)

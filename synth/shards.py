@@ -203,8 +203,14 @@ class Split:
         idx = np.asarray(indices, dtype=np.int64)
         shard, local = self._locate(idx)
         keys = keys or self.keys
-        out = {key: np.empty((len(idx), *self.arrays[0][key].shape[1:]), self.arrays[0][key].dtype) for key in keys}
+        first = self.arrays[int(shard[0])] if len(idx) else self.arrays[0]
+        out = {key: np.empty((len(idx), *first[key].shape[1:]), first[key].dtype) for key in keys}
         for s in np.unique(shard):
+            for key in keys:
+                if self.arrays[s][key].shape[1:] != out[key].shape[1:]:
+                    raise DataError(f"{self.folder}: {key!r} is {self.arrays[s][key].shape[1:]} in shard {s} but "
+                                    f"{out[key].shape[1:]} in shard {int(shard[0])} (cameras differ by shard); "
+                                    "read these samples one at a time")
             sel = shard == s
             order = np.argsort(local[sel])  # ascending reads are kinder to the page cache
             rows = local[sel][order]

@@ -110,7 +110,8 @@ def from_split(folder: Path, sequence: int = 0) -> SyntheticRecording:
     if not 0 <= sequence < len(wanted):
         raise ValueError(f"{folder}: sequence {sequence}: the split has sequences 0..{len(wanted) - 1}")
     idx = np.flatnonzero(ids == wanted[sequence])
-    b = split.batch(idx, keys=("full", "keypoints", "present", "frame_intrinsics"))
+    frames = [split[int(i)] for i in idx]  # a sequence lies in one shard; shards may differ in frame size
+    b = {k: np.stack([f[k] for f in frames]) for k in ("full", "keypoints", "present", "frame_intrinsics")}
     fps = float(split.manifest["settings"]["sequence"]["fps"])
     return SyntheticRecording(b["full"], b["keypoints"].astype(np.float32), np.arange(len(idx)) / fps,
                               Intrinsics.from_array(b["frame_intrinsics"][0]), b["present"].astype(bool))

@@ -180,19 +180,3 @@ def test_recentring_on_the_true_keypoints_gives_the_training_centre(runs: Path, 
     # own sensor noise), so a frame beside an arena wall or equipment can be ~20 mm off: 6 frames gave a
     # median of 5.8 mm with the lab arenas (3.4 with the plain cage walls before them)
     assert np.median(offsets) < 8.0, offsets
-
-
-def test_facing_matches_the_cross_product_of_the_surface_tangents() -> None:
-    """Face-up pixels of a mask against np.gradient, np.cross and np.linalg.norm over a random surface."""
-    from infer.estimator import _facing
-
-    rng = np.random.default_rng(0)
-    v, u = np.mgrid[0:40, 0:50].astype(np.float64)
-    pts = np.stack([u, v, 1.5 * rng.standard_normal((40, 50))], -1)
-    normal = np.array([0.1, -0.2, 0.97]) / np.linalg.norm([0.1, -0.2, 0.97])
-    n = np.cross(np.gradient(pts, axis=1), np.gradient(pts, axis=0))
-    oracle = np.abs(n @ normal) / np.linalg.norm(n, axis=-1) > np.cos(np.radians(60))
-    assert 0.2 < oracle.mean() < 0.8  # both kinds of pixel present
-    where = rng.random((40, 50)) < 0.5
-    where[0], where[:, -1] = True, True  # the frame's edges, where np.gradient is one-sided
-    assert np.array_equal(_facing(pts, normal, where), oracle & where)
