@@ -89,7 +89,7 @@ def sequences(split_dir: Path) -> list[dict[str, np.ndarray]]:
     return out
 
 
-def tracking(run: Path, split_dir: Path, keypoints: list[int], repeat: int = 20) -> dict[str, Any]:
+def tracking(run: Path, split_dir: Path, keypoints: list[int], repeat: int = 20, settings: Any = None) -> dict[str, Any]:
     """Tracked (infer.track) against per-frame estimation on every sequence: error over found frames,
     found rate and jitter (mean acceleration error) raw, Savitzky-Golay and One-Euro; then the speed of
     tracking one sequence repeated ``repeat`` times from a .npy, decoding and writing included."""
@@ -111,7 +111,7 @@ def tracking(run: Path, split_dir: Path, keypoints: list[int], repeat: int = 20)
         for j, s in enumerate(seqs):
             k = Intrinsics.from_array(s["intrinsics"])
             path = write_stack(Path(tmp) / f"seq{j}.npy", s["frames"])
-            track(open_recording(path), est, k, Path(tmp) / "out", f"seq{j}", TrackSettings(), progress=False)
+            track(open_recording(path), est, k, Path(tmp) / "out", f"seq{j}", settings or TrackSettings(), progress=False)
             data, _ = read_session(Path(tmp) / "out" / f"seq{j}.h5")
             bg = build_background(s["frames"])
             per = np.full_like(s["truth"], np.nan)
@@ -127,7 +127,7 @@ def tracking(run: Path, split_dir: Path, keypoints: list[int], repeat: int = 20)
             found["per_frame"].append(np.isfinite(per[:, 0, 0]))
             truths.append(s["truth"][:, keypoints])
             presents.append(s["present"])
-        speed = track_speed(est, seqs, repeat, Path(tmp))
+        speed = track_speed(est, seqs, repeat, Path(tmp)) if repeat else None
     return {"sequences": len(seqs), "frames": int(sum(len(p) for p in presents)),
             "frames_with_object": int(sum(p.sum() for p in presents)),
             **{key: _track_figures(acc[key], found["tracked" if key.startswith("tracked") else "per_frame"], truths, presents, jitter)
