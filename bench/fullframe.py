@@ -242,7 +242,8 @@ def markdown(all_res: dict[str, dict[str, Any]]) -> str:
              f"Made by `make bench-fullframe` (`python -m bench.fullframe`), measured {any_res.get('measured')} at commit "
              f"`{str(any_res.get('commit'))[:10]}`, on this machine's 2 cores. Data: `synth all --size small` per object (arenas, "
              "cameras, 10% empty frames, 10% partly out of view in test_full; the mouse trained without mazes), para and seq of the "
-             "fast preset (seq 1000 steps per stage, no roll-in ablation). Errors over the report's keypoint set (NYU-14 for the hand). "
+             "fast preset without the roll-in ablation (mouse: para 6000 steps, seq 1000 per stage; fish and hand, to fit the session's "
+             "CPU time: `--para-steps 3000 --seq-steps 500`). Errors over the report's keypoint set (NYU-14 for the hand). "
              "A mean over found frames always stands beside the found rate. The paper tables above were made at `54272df`, "
              "before the lab arenas (their crops had plain cage, tank and forearm backgrounds); `make paper-table` has not been run "
              "again since.", "",
