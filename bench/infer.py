@@ -26,7 +26,7 @@ def model_for(obj: str, method: str, preset: str) -> tuple[torch.nn.Module, int]
     for p in model.parameters():  # untrained heads are zero; give every stage real work
         if p.dim() == 2 and not p.any():
             torch.nn.init.normal_(p, std=1e-3)
-    return Exported(model).eval(), cfg.input_px
+    return Exported(model).eval(), cfg.model_px
 
 
 @torch.no_grad()

@@ -1,10 +1,15 @@
-"""python -m bench.paper_table [--preset fast] [--size table] [--objects mouse fish hand]
+"""python -m bench.paper_table [--preset fast] [--size table] [--objects mouse fish hand] [--seeds 0 1 2]
 
 The paper's protocol on the synthetic benchmark in one command (``make paper-table``): per object,
 render the data, train baseline, Deep Prior, para, para-dof and seq, evaluate on the test split,
 then write RESULTS.md (tables beside the paper's real-data figures, curves, overlays, FPS, the
 seq roll-in ablation, free against constrained twists) with the commit and each step's time.
 Every step is the command a user would type, run as a subprocess and timed.
+
+Seeds: seed 0 trains every method (runs-<size>/, results/); each further seed trains the methods of
+the targets, baseline, para and seq (runs-<size>/seed-<s>/, results/seed-<s>/). The targets are
+the mean over the seeds found, with a paired bootstrap 95% interval over test frames; seeds may run
+as separate invocations (``--seeds 1 --resume``), and the table uses every seed evaluated so far.
 """
 
 from __future__ import annotations
@@ -22,6 +27,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from bench.stats import Ratio, paired_ratio
+from infer.evaluate import ERRORS
 from train.methods import METHODS, NAMES
 
 OBJECTS = ("mouse", "fish", "hand")
@@ -35,6 +44,7 @@ PAPER = {
              "Feedback loop": 16.50, "Lie-X": 14.59, "CNN-baseline": 16.13, "deep-L2S-para": 15.84, "deep-L2S-seq": 14.15},
 }
 SEQ_GAIN, SEQ_FPS = 0.85, 60.0  # the issue's targets: seq <= 0.85 x para, >= 60 FPS at batch 1
+SEED_METHODS = ("baseline", "para", "seq")  # what seeds after the first train: the targets' methods
 
 
 @dataclass
@@ -75,15 +85,43 @@ def run_step(step: Step, env: dict[str, str]) -> None:
         raise SystemExit(f"paper-table: step {step.name!r} failed (exit {proc.returncode}); see the output above")
 
 
-def plan(obj: str, preset: str, size: str, data: Path, runs: Path, results: Path, workers: int) -> list[Step]:
-    where = [f"data={data}", f"runs={runs}"]
+def seed_dirs(seed: int, runs: Path, results: Path) -> tuple[Path, Path]:
+    """(runs root, results folder) of one seed: seed 0 the plain ones, as before seeds existed."""
+    return (runs, results) if seed == 0 else (runs / f"seed-{seed}", results / f"seed-{seed}")
+
+
+def plan(obj: str, preset: str, size: str, data: Path, runs: Path, results: Path, workers: int,
+         seeds: Sequence[int] = (0,)) -> list[Step]:
     steps = [Step(f"{obj}: synth", ["-m", "synth", "all", "--object", obj, "--size", size, "--root", str(data),
                                     "--workers", str(workers), "--quiet"])]
-    steps += [Step(f"{obj}: train {m}", ["-m", "train", "--object", obj, "--method", m, "--preset", preset, "--quiet", *where])
-              for m in NAMES]
-    steps.append(Step(f"{obj}: eval", ["-m", "infer", "eval", "--object", obj, "--preset", preset, "--runs", str(runs),
-                                       "--data", str(data), "--out", str(results)]))
+    for seed in seeds:
+        sruns, sres = seed_dirs(seed, runs, results)
+        tag, extra = ("", []) if seed == 0 else (f" (seed {seed})", [f"seed={seed}"])
+        where = [f"data={data}", f"runs={sruns}", *extra]
+        steps += [Step(f"{obj}: train {m}{tag}", ["-m", "train", "--object", obj, "--method", m, "--preset", preset, "--quiet", *where])
+                  for m in (NAMES if seed == 0 else SEED_METHODS)]
+        steps.append(Step(f"{obj}: eval{tag}", ["-m", "infer", "eval", "--object", obj, "--preset", preset, "--runs", str(sruns),
+                                                "--data", str(data), "--out", str(sres)]))
     return steps
+
+
+def seed_errors(obj: str, results: Path) -> dict[int, dict[str, np.ndarray]]:
+    """Per seed evaluated so far: each method's per-frame test errors (infer.evaluate's errors.npz)."""
+    out = {}
+    for folder in [results, *sorted(results.glob("seed-*"))]:
+        path = folder / obj / ERRORS
+        if path.is_file():
+            seed = 0 if folder == results else int(folder.name.split("-")[1])
+            with np.load(path) as z:
+                out[seed] = {k: z[k] for k in z.files}
+    return out
+
+
+def ratio_over_seeds(errs: dict[int, dict[str, np.ndarray]], a: str, b: str) -> Ratio | None:
+    seeds = [s for s in sorted(errs) if a in errs[s] and b in errs[s]]
+    if not seeds:
+        return None
+    return paired_ratio([errs[s][a] for s in seeds], [errs[s][b] for s in seeds])
 
 
 def commit() -> str:
@@ -99,7 +137,7 @@ def _f(x: float | None, nd: int = 2) -> str:
     return "-" if x is None else f"{x:.{nd}f}"
 
 
-def object_section(obj: str, res: dict[str, Any], seq_metrics: dict[str, Any] | None, results: Path) -> tuple[list[str], list[str]]:
+def object_section(obj: str, res: dict[str, Any], seq_rollins: dict[int, dict[str, float]], results: Path) -> tuple[list[str], list[str]]:
     """RESULTS.md's section of one object, and its lines of the target check."""
     table_set = res.get("table_set", "all")
     m = {name: {**r, **r["sets"][table_set]} for name, r in res["methods"].items()}  # the table's keypoint set only
@@ -128,26 +166,47 @@ def object_section(obj: str, res: dict[str, Any], seq_metrics: dict[str, Any] | 
               f"Overlays (ground truth black, baseline blue, para red, seq green): ![gallery]({rel}/gallery.png)", "",
               f"seq refining para keypoint by keypoint, the frame it improved most: ![seq]({rel}/seq_refinement.png)", "",
               f"Worst frames per method: ![worst]({rel}/worst.png)", ""]
-    if seq_metrics:
-        ab = seq_metrics.get("rollin_ablation", {})
-        vals = ab.get("val_mean_mm", {})
-        if vals:
-            lines += [f"Seq roll-in ablation (validation split, {ab.get('steps_per_stage')} steps per stage, mean mm; "
-                      f"para alone {seq_metrics['para_val_mean_mm']:.2f}): "
-                      + ", ".join(f"{k} {v:.2f}" for k, v in vals.items()) + ".", ""]
+    errs = seed_errors(obj, results)
+    lines += seeds_section(errs, seq_rollins)
     checks = []
-    if "seq" in m and "para" in m:
-        ratio = m["seq"]["mean_mm"] / m["para"]["mean_mm"]
-        checks.append(f"| {obj} | seq / para <= {SEQ_GAIN} | {ratio:.3f} ({m['seq']['mean_mm']:.2f} / {m['para']['mean_mm']:.2f} mm) | "
-                      f"{'met' if ratio <= SEQ_GAIN else '**missed**'} |")
-    if "para" in m and "baseline" in m:
-        ok = m["para"]["mean_mm"] <= m["baseline"]["mean_mm"]
-        checks.append(f"| {obj} | para <= baseline | {m['para']['mean_mm']:.2f} vs {m['baseline']['mean_mm']:.2f} mm | "
-                      f"{'met' if ok else '**missed**'} |")
+    for a, b, limit, what in (("seq", "para", SEQ_GAIN, f"seq / para <= {SEQ_GAIN}"), ("para", "baseline", 1.0, "para / baseline <= 1")):
+        r = ratio_over_seeds(errs, a, b)
+        if r is not None:
+            checks.append(f"| {obj} | {what} | {r} (mean of {r.seeds} seed{'s' * (r.seeds > 1)}; "
+                          f"{m[a]['mean_mm']:.2f} / {m[b]['mean_mm']:.2f} mm at seed 0) | {_verdict(r, limit)} |")
     if "seq" in m:
         f1 = m["seq"]["fps_batch1"]
-        checks.append(f"| {obj} | seq >= {SEQ_FPS:.0f} FPS, batch 1 | {f1:.0f} FPS | {'met' if f1 >= SEQ_FPS else '**missed**'} |")
+        checks.append(f"| {obj} | seq >= {SEQ_FPS:.0f} network FPS, batch 1 | {f1:.0f} FPS | {'met' if f1 >= SEQ_FPS else '**missed**'} |")
     return lines, checks
+
+
+def _verdict(r: Ratio, limit: float) -> str:
+    if r.high <= limit:
+        return "met (the whole interval)"
+    if r.value <= limit:
+        return "met by the mean; the interval crosses the limit"
+    return "**missed**"
+
+
+def seeds_section(errs: dict[int, dict[str, np.ndarray]], rollins: dict[int, dict[str, float]]) -> list[str]:
+    """Test mean per method and seed, and seq's roll-in ablation per seed."""
+    if not errs:
+        return []
+    seeds = sorted(errs)
+    lines = ["Per seed (test split, mean mm over the table's keypoint set):", "",
+             "| method | " + " | ".join(f"seed {s}" for s in seeds) + " | mean |", "|---|" + "---|" * (len(seeds) + 1)]
+    for meth in NAMES:
+        vals = [float(errs[s][meth].mean()) if meth in errs[s] else None for s in seeds]
+        got = [v for v in vals if v is not None]
+        if got:
+            lines.append(f"| {METHODS[meth].label} | " + " | ".join(_f(v) for v in vals) + f" | {np.mean(got):.2f} |")
+    if rollins:
+        names = ("learned", "reference", "dagger")
+        lines += ["", "Seq roll-in ablation per seed (validation split, mean mm; the same seeds):", "",
+                  "| seed | para alone | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+        for seed, v in sorted(rollins.items()):
+            lines.append(f"| {seed} | {_f(v.get('para'))} | " + " | ".join(_f(v.get(k)) for k in names) + " |")
+    return lines + [""]
 
 
 def twists_section(all_res: dict[str, dict[str, Any]]) -> list[str]:
@@ -164,6 +223,19 @@ def twists_section(all_res: dict[str, dict[str, Any]]) -> list[str]:
     return lines + [""]
 
 
+def rollin_ablation(obj: str, runs: Path, preset: str) -> dict[int, dict[str, float]]:
+    """Per seed with a seq run: para's validation error and each roll-in's, from seq's metrics.json."""
+    out = {}
+    for seed_runs in [runs, *sorted(runs.glob("seed-*"))]:
+        path = seed_runs / obj / f"seq-{preset}" / "metrics.json"
+        if path.is_file():
+            m = json.loads(path.read_text())
+            vals = m.get("rollin_ablation", {}).get("val_mean_mm", {})
+            if vals:
+                out[0 if seed_runs == runs else int(seed_runs.name.split("-")[1])] = {"para": m["para_val_mean_mm"], **vals}
+    return out
+
+
 def write_results(path: Path, args: argparse.Namespace, steps: list[Step], all_res: dict[str, dict[str, Any]],
                   runs: Path, started: str, sha: str) -> None:
     total = sum(s.seconds for s in steps)
@@ -177,8 +249,7 @@ def write_results(path: Path, args: argparse.Namespace, steps: list[Step], all_r
              "redistributable); the paper's figures are quoted beside them for the trend only.", ""]
     sections, checks = [], []
     for obj, res in all_res.items():
-        seq_path = runs / obj / f"seq-{args.preset}" / "metrics.json"
-        s, c = object_section(obj, res, json.loads(seq_path.read_text()) if seq_path.is_file() else None, Path(args.results))
+        s, c = object_section(obj, res, rollin_ablation(obj, runs, args.preset), Path(args.results))
         sections += s
         checks += c
     lines += ["## Targets", "", "| object | target | measured | |", "|---|---|---|---|", *checks, ""]
@@ -200,6 +271,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--results", default="results", help="folder of the per-object reports and images")
     ap.add_argument("--out", default="RESULTS.md")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0],
+                    help="training seeds; seed 0 trains every method, others baseline, para and seq (default: 0)")
     ap.add_argument("--resume", action="store_true", help="reuse the steps an earlier invocation finished (results/steps.json)")
     ap.add_argument("--redo", nargs="*", default=[], help="with --resume, run again the steps whose name contains any of these words")
     args = ap.parse_args(argv)
@@ -210,7 +283,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     all_res: dict[str, dict[str, Any]] = {}
     done = load_done(results) if args.resume else {}
     for obj in args.objects:
-        todo = plan(obj, args.preset, args.size, data, runs, results, args.workers)
+        todo = plan(obj, args.preset, args.size, data, runs, results, args.workers, args.seeds)
         for i, step in enumerate(todo):
             old = done.get(step.name)
             if old is not None and old.argv == step.argv and not any(w in step.name for w in args.redo):
@@ -221,7 +294,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             run_step(step, env)
             done[step.name] = step
             save_done(results, done)
-        steps += todo
+        steps += [old for name, old in done.items() if name.startswith(f"{obj}: ") and old not in todo] + todo
         all_res[obj] = json.loads((results / obj / "results.json").read_text())
         write_results(Path(args.out), args, steps, all_res, runs, started, sha)  # a partial table survives a later failure
     print(Path(args.out))

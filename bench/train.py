@@ -20,7 +20,7 @@ def samples_per_s(obj: str, method: str, preset: str, batch: int | None, steps: 
     skel = skeletons.load(obj)
     model = build(cfg, skel, 150.0)
     b = batch or cfg.batch
-    image = torch.rand(b, 1, cfg.input_px, cfg.input_px) * 2 - 1
+    image = torch.rand(b, 1, cfg.model_px, cfg.model_px) * 2 - 1
     center = torch.tensor([[0.0, 0.0, 650.0]]).repeat(b, 1)
     target = torch.randn(b, skel.num_keypoints, 3) * 0.3
     params = [p for p in model.parameters() if p.requires_grad]

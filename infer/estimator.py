@@ -197,7 +197,7 @@ class PoseEstimator:
         (the same pixels); ``plane`` and fewer ``iters``: a faster first pass, the floor fitted once."""
         refined = refine_center(d, k, guess, self.cube_mm, self.cfg.gate_mm, self.floor, iters, fit=training_plane)
         c = guess if refined is None else refined
-        return object_crop(d, k, c, self.cube_mm, self.cfg.input_px, self.floor, fit=training_plane, plane=plane), c
+        return object_crop(d, k, c, self.cube_mm, self.cfg.model_px, self.floor, fit=training_plane, plane=plane), c
 
     def prepare(self, depth: np.ndarray, intrinsics, background: np.ndarray | None = None,
                 at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, Detection, np.ndarray, Intrinsics] | Estimate:

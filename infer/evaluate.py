@@ -1,7 +1,8 @@
 """The evaluation report of one object: every trained method on the test split.
 
 Reads the runs, computes the figures (:mod:`infer.metrics`), draws them (:mod:`infer.figures`) and
-writes reports/<object>/: report.md (:mod:`infer.report`), results.json, cumulative error curves,
+writes reports/<object>/: report.md (:mod:`infer.report`), results.json, errors.npz (each method's
+per-frame mean error over the table's keypoint set, for paired comparisons), cumulative error curves,
 per-keypoint errors, an overlay gallery, the worst frames and seq's keypoint-by-keypoint refinement.
 """
 
@@ -25,9 +26,11 @@ from train.methods import NAMES
 from train.models import Seq
 from train.run import find_runs
 
+ERRORS = "errors.npz"  # per method: (test frames,) mean keypoint error (mm) over the table's set
+
 
 def _prepared(est: PoseEstimator, test_dir: Path, n: int, cache: dict[tuple, Prepared]) -> Prepared:
-    key = (est.cfg.input_px, est.cfg.gate_mm, est.cfg.floor_band)
+    key = (est.cfg.model_px, est.cfg.gate_mm, est.cfg.floor_band)
     if key not in cache:
         cache[key] = prepare(test_dir, est.skel, est.cfg, limit=n)
     return cache[key]
@@ -98,4 +101,5 @@ def evaluate(obj: str, runs: Path = Path("runs"), data: Path = Path("data"), out
     titles = {"nyu14": "NYU-14 keypoints (the paper's Table 7 set)", "all": f"all {skel.num_keypoints} keypoints"}
     (folder / "report.md").write_text(markdown(results, {k: titles[k] for k in sets}, "seq" in ests))
     (folder / "results.json").write_text(json.dumps(results, indent=1))
+    np.savez_compressed(folder / ERRORS, **{m: c.dist[:, table_set].mean(1).astype(np.float32) for m, c in crops.items()})
     return results

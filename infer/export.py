@@ -31,7 +31,7 @@ def export_onnx(run: Path, out: Path, batch: int = 1) -> dict[str, Any]:
     cfg, skel, model, cube = load_model(run)
     wrapper = Exported(model).eval()
     gen = torch.Generator().manual_seed(0)
-    image = torch.rand(batch, 1, cfg.input_px, cfg.input_px, generator=gen) * 2 - 1
+    image = torch.rand(batch, 1, cfg.model_px, cfg.model_px, generator=gen) * 2 - 1
     center = torch.tensor([[10.0, -5.0, 650.0]]).repeat(batch, 1)
     out.parent.mkdir(parents=True, exist_ok=True)
     torch.onnx.export(wrapper, (image, center), str(out), input_names=["image", "center"], output_names=["keypoints"],

@@ -174,7 +174,7 @@ class Tracker:
         """The network input (R, R) at centre ``c``, as training's (walls above the floor band
         removed): :func:`crop_normalized` on the window around the cube's square only, with its
         shifted intrinsics (the same pixels, without converting the whole frame)."""
-        k, px = self.k, self.est.cfg.input_px
+        k, px = self.k, self.est.cfg.model_px
         size = k.fx * self.cube / c[2]
         u, v = project(k, c)
         u0, v0 = max(int(u - size / 2) - 2, 0), max(int(v - size / 2) - 2, 0)

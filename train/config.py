@@ -78,7 +78,13 @@ class SeqConfig:
     ``input_px``; roll-in ``learned`` (stages < t as trained), ``reference`` (ground truth) or
     ``dagger`` (learned with probability ``beta`` per sample); ``noise`` (cube fraction) perturbs
     the initial state while training; ``ablation`` also trains the other roll-ins briefly;
-    ``motion_scale`` scales a stage's raw output into its motion."""
+    ``motion_scale`` scales a stage's raw output into its motion.
+
+    ``upsample`` (odd): seq's input is the cube cropped at ``upsample`` x para's ``input_px``, and
+    para sees its every ``upsample``-th pixel, the very pixels of its own crop; the stages cut
+    their patches from the fine crop, so a patch shows more than the global crop did.
+    ``root_anchor``: the root stage's patch is centred on para's root keypoint (``estimate``) or
+    on the crop centre (``centre``, where the root keypoint may lie outside it)."""
 
     __pydantic_config__ = STRICT
     net: NetSpec = field(default_factory=lambda: NetSpec((Layer(16, 3, 2), Layer(32, 3, 2)), (128,)))
@@ -91,6 +97,13 @@ class SeqConfig:
     ablation: Bool = True
     ablation_steps: PositiveInt = 100
     motion_scale: PositiveFloat = 0.1  # a stage's raw output x this is its motion (then tanh-bounded)
+    upsample: PositiveInt = 1
+    root_anchor: Literal["estimate", "centre"] = "centre"  # a run saved without it had the centre
+
+    def __post_init__(self) -> None:
+        if self.upsample % 2 == 0:
+            raise ValueError(f"seq.upsample={self.upsample}: expected an odd factor (1, 3, 5), so that para's "
+                             "pixels are the fine crop's centre pixels")
 
 
 @dataclass(frozen=True)
@@ -132,6 +145,11 @@ class TrainConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+    @property
+    def model_px(self) -> int:
+        """The side of the crop the method's network takes: seq's fine crop, else ``input_px``."""
+        return self.input_px * (self.seq.upsample if self.method == "seq" else 1)
 
 
 def load_preset(name: str, obj: str) -> dict[str, Any]:

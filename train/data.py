@@ -40,6 +40,11 @@ class Prepared:
     def subset(self, idx: torch.Tensor) -> Prepared:
         return Prepared(self.images[idx], self.joints[idx], self.centers[idx], self.cube_mm)
 
+    def every(self, r: int) -> Prepared:
+        """The crops at 1/r the side (r odd), each block's centre pixel: the crops at that size
+        themselves, as crops are nearest-neighbour samples at pixel centres (seq's fine crop -> para's)."""
+        return self if r == 1 else Prepared(self.images[..., r // 2 :: r, r // 2 :: r], self.joints, self.centers, self.cube_mm)
+
 
 PREPARE_VERSION = 2  # bump when the crop path changes: cached tensors of older versions are ignored
 CACHE = "cache"
@@ -66,7 +71,7 @@ def prepare(folder: Path, skel: skeletons.Skeleton, cfg: TrainConfig, limit: int
 
 def _cache_key(split: Split, cfg: TrainConfig, n: int) -> str:
     shards = [e.get("sha256") for e in split.manifest["shards"]]
-    key = {"v": PREPARE_VERSION, "shards": shards, "n": n, "px": cfg.input_px, "gate": cfg.gate_mm, "floor": floor_of(cfg)}
+    key = {"v": PREPARE_VERSION, "shards": shards, "n": n, "px": cfg.model_px, "gate": cfg.gate_mm, "floor": floor_of(cfg)}
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -85,13 +90,14 @@ def _save_cache(path: Path, data: Prepared) -> None:
 def _prepare(split: Split, cfg: TrainConfig, n: int) -> Prepared:
     cube = float(split.manifest["settings"]["cube_mm"])
     data = split.batch(np.arange(n), keys=("depth", "keypoints", "center", "intrinsics"))
-    images = np.empty((n, 1, cfg.input_px, cfg.input_px), np.float32)
+    px = cfg.model_px
+    images = np.empty((n, 1, px, px), np.float32)
     centers = np.empty((n, 3))
     for i in range(n):
         k = Intrinsics.from_array(data["intrinsics"][i])
         c = refine_center(data["depth"][i], k, data["center"][i].astype(np.float64), cube, cfg.gate_mm, floor_of(cfg))
         centers[i] = data["center"][i] if c is None else c
-        images[i, 0] = object_crop(data["depth"][i], k, centers[i], cube, cfg.input_px, floor_of(cfg))
+        images[i, 0] = object_crop(data["depth"][i], k, centers[i], cube, px, floor_of(cfg))
     joints = normalize_joints(data["keypoints"].astype(np.float64), centers, cube)
     return Prepared(torch.from_numpy(images), torch.from_numpy(joints).float(), torch.from_numpy(centers).float(), cube)
 

@@ -38,14 +38,20 @@ class Baseline(nn.Module):
         return self.head(self.trunk(image)).view(image.shape[0], -1, 3)
 
 
+def bottleneck_size(pca_k: int, num_keypoints: int) -> int:
+    """Deep Prior's k: ``pca_k``, but always narrower than the pose's 3T coordinates."""
+    return max(1, min(pca_k, 3 * num_keypoints - 1))
+
+
 class DeepPrior(nn.Module):
     """Deep Prior (Oberweger et al. 2015): CNN -> k-dim linear bottleneck -> 3T, the last layer
-    initialised from the PCA of training poses (components and mean)."""
+    initialised from the PCA of training poses (components and mean). k is below 3T, else the
+    bottleneck constrains nothing (the mouse's 3T is 15)."""
 
     def __init__(self, cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float):
         super().__init__()
         self.trunk = ConvNet(cfg.net, cfg.input_px)
-        k = min(cfg.pca_k, 3 * skel.num_keypoints)
+        k = bottleneck_size(cfg.pca_k, skel.num_keypoints)
         self.bottleneck = nn.Linear(self.trunk.out_features, k)
         self.prior = nn.Linear(k, 3 * skel.num_keypoints)
 
@@ -205,8 +211,8 @@ class Stage(nn.Module):
 class Seq(nn.Module):
     """deep-L2S-seq: T stage CNNs in kinematic order; the initial state is para's prediction.
 
-    Stage t sees a local patch around its parent's current estimate (the root stage: the object
-    centre) and the partial skeleton there, and regresses a motion of t's subtree about that
+    Stage t sees a local patch around its parent's current estimate (the root stage: its own, para's root
+    estimate, or the crop centre) and the partial skeleton there, and regresses a motion of t's subtree about that
     anchor in the crop frame, ``M = e^eta``. Written as paper Eq. 7 it is
     ``g_{1:t} <- g_{1:t} e^dxi_t`` with ``dxi_t = Ad_{g_{1:t}^-1} eta`` (:func:`adjoint_inverse`): the
     same update on the manifold, in the coordinates the image shows."""
@@ -221,19 +227,37 @@ class Seq(nn.Module):
         self.children_of = [[c for c, q in enumerate(self.parents) if q == t] for t in range(len(self.parents))]
         self.stages = nn.ModuleList(Stage(cfg, 1 + len(ch)) for ch in self.children_of)
         self.cube_mm, self.patch, self.px, self.scale = cube_mm, cfg.seq.patch, cfg.seq.input_px, cfg.seq.motion_scale
+        self.upsample, self.root_at_estimate = cfg.seq.upsample, cfg.seq.root_anchor == "estimate"
 
     def tree_transforms(self, local: torch.Tensor) -> torch.Tensor:
         """Local transforms (B, T, 4, 4) -> accumulated g_{1:t} (B, T, 4, 4)."""
         return compose(local, self.tree)
 
+    def para_view(self, image: torch.Tensor) -> torch.Tensor:
+        """Para's input from seq's fine crop (B, 1, rR, rR): every r-th pixel from the centre of each
+        r x r block, the pixel that para's own R x R crop samples (both crops are nearest-neighbour)."""
+        r = self.upsample
+        return image if r == 1 else image[..., r // 2 :: r, r // 2 :: r]
+
+    def anchor(self, t: int, g_parent: torch.Tensor | None, g_t: torch.Tensor, center: torch.Tensor) -> torch.Tensor:
+        """Where stage t's patch is centred (B, 3), normalised: its parent's current keypoint; for the
+        root, its own current keypoint (para's root estimate) or the crop centre."""
+        if g_parent is not None:
+            return transform_points(g_parent, self.para.home[self.parents[t]])
+        return transform_points(g_t, self.para.home[t]) if self.root_at_estimate else torch.zeros_like(center)
+
     def keypoints(self, local: torch.Tensor) -> torch.Tensor:
         """Local transforms (B, T, 4, 4) -> keypoints (B, T, 3)."""
         return transform_points(self.tree_transforms(local), self.para.home)
 
+    def patch_pixels(self, image: torch.Tensor, center: torch.Tensor, anchor: torch.Tensor) -> torch.Tensor:
+        """The crop's pixels (B, 1, px, px) in the square of ``patch`` x cube around normalised points (B, 3)."""
+        grid = patch_grid(anchor, center, self.cube_mm, self.patch, self.px)
+        return nn.functional.grid_sample(image, grid, mode="nearest", padding_mode="border", align_corners=False)
+
     def patch_at(self, image: torch.Tensor, center: torch.Tensor, anchor: torch.Tensor) -> torch.Tensor:
         """The local patch around normalised points (B, 3), depth re-centred on them."""
-        grid = patch_grid(anchor, center, self.cube_mm, self.patch, self.px)
-        patch = nn.functional.grid_sample(image, grid, mode="nearest", padding_mode="border", align_corners=False)
+        patch = self.patch_pixels(image, center, anchor)
         recentred = ((patch - anchor[:, 2, None, None, None]) / self.patch).clamp(-1, 1)
         return torch.where(patch < 1, recentred, patch)
 
@@ -242,7 +266,7 @@ class Seq(nn.Module):
         """Stage t's new local transform l_t (B, 4, 4), given its parent's final g_{1:p} (None: root)."""
         home, lt = self.para.home, local[:, t]
         g_t = lt if g_parent is None else g_parent @ lt
-        anchor = torch.zeros_like(center) if g_parent is None else transform_points(g_parent, home[self.parents[t]])
+        anchor = self.anchor(t, g_parent, g_t, center)
         points = [transform_points(g_t, home[t])] + [transform_points(g_t @ local[:, c], home[c]) for c in self.children_of[t]]
         state = torch.cat([(x - anchor) / self.patch for x in points], -1).clamp(-STATE_BOUND, STATE_BOUND)
         eta = MOTION_BOUND * torch.tanh(self.scale * self.stages[t](self.patch_at(image, center, anchor), state) / MOTION_BOUND)
@@ -255,8 +279,9 @@ class Seq(nn.Module):
         return torch.cat([local[:, :t], upd[:, None], local[:, t + 1:]], 1)
 
     def initial(self, image: torch.Tensor) -> torch.Tensor:
+        """Para's state (B, T, 4, 4) from seq's (fine) crop."""
         with torch.no_grad():
-            return exp(self.para.twists(image))
+            return exp(self.para.twists(self.para_view(image)))
 
     def forward(self, image: torch.Tensor, center: torch.Tensor | None = None, upto: int | None = None) -> torch.Tensor:
         """Para's state refined by stages 0..upto-1 (all by default) -> keypoints (B, T, 3).

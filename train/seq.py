@@ -158,7 +158,8 @@ def train_seq(cfg: TrainConfig, progress: bool = True, data: tuple[Prepared, Pre
     torch.set_num_threads(cfg.threads)
     skel = load_skeleton(cfg)
     train_set, val_set = data if data is not None else load_data(cfg, skel)
-    para_dir = find_or_train_para(cfg, (train_set, val_set), progress)
+    r = cfg.seq.upsample
+    para_dir = find_or_train_para(cfg, (train_set.every(r), val_set.every(r)), progress)
     folder = run_dir(cfg)
     write_meta(folder, cfg, skel, train_set.cube_mm)
     save_json(folder / "para_run.json", {"para_run": str(para_dir)})

@@ -1,10 +1,26 @@
-"""RESULTS.md's target check: ratios and verdicts against hand-computed figures, one keypoint set per table."""
+"""RESULTS.md's target check: ratios over seeds and verdicts against hand-computed figures, one keypoint set per table."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from bench.paper_table import PAPER, object_section, twists_section
+import numpy as np
+from scipy.stats import bootstrap
+
+from bench.paper_table import PAPER, object_section, seed_dirs, twists_section
+from bench.stats import paired_ratio
+
+
+def _errors(results: Path, obj: str, seed: int, **methods: np.ndarray) -> None:
+    folder = seed_dirs(seed, Path("runs"), results)[1] / obj
+    folder.mkdir(parents=True, exist_ok=True)
+    np.savez(folder / "errors.npz", **methods)
+
+
+def _frames(mean: float, n: int = 400, seed: int = 0) -> np.ndarray:
+    """Per-frame errors of exactly this mean."""
+    e = np.random.default_rng(seed).gamma(4.0, 0.25, n)
+    return mean * e / e.mean()
 
 
 def _method(mean: float, fps1: float = 100.0) -> dict:
@@ -13,22 +29,44 @@ def _method(mean: float, fps1: float = 100.0) -> dict:
             "fps_batch1": fps1, "fps_batch64": 10 * fps1, "full_frames": full}
 
 
-def test_targets_are_checked_against_the_measured_figures() -> None:
-    res = {"test_frames": 1000, "table_set": "all", "methods": {"baseline": _method(6.0), "para": _method(5.0),
-                                                                "seq": _method(4.0, fps1=59.0), "para-dof": _method(7.5)}}
-    lines, checks = object_section("mouse", res, None, Path("results"))
-    assert checks[0].startswith("| mouse | seq / para <= 0.85 | 0.800 (4.00 / 5.00 mm) | met")
-    assert "para <= baseline | 5.00 vs 6.00 mm | met" in checks[1]
+def test_targets_are_the_mean_over_seeds_with_a_paired_interval(tmp_path: Path) -> None:
+    res = {"test_frames": 400, "table_set": "all", "methods": {"baseline": _method(6.0), "para": _method(5.0),
+                                                               "seq": _method(4.0, fps1=59.0), "para-dof": _method(7.5)}}
+    base = _frames(1.0)
+    for seed, (b, p, q) in enumerate(((6.0, 5.0, 4.0), (6.0, 5.4, 4.2))):  # seed 1: a weaker para, so seeds matter
+        _errors(tmp_path, "mouse", seed, baseline=b * base, para=p * base, seq=q * base * _frames(1.0, seed=9 + seed))
+    lines, checks = object_section("mouse", res, {}, tmp_path)
+    seq_mean = (4.0 * base * _frames(1.0, seed=9) + 4.2 * base * _frames(1.0, seed=10)) / 2
+    want = seq_mean.mean() / (5.2 * base).mean()
+    assert checks[0].startswith(f"| mouse | seq / para <= 0.85 | {want:.3f} [")  # the seeds' per-frame mean, then the ratio
+    assert "(mean of 2 seeds; 4.00 / 5.00 mm at seed 0)" in checks[0]
+    assert checks[1].startswith(f"| mouse | para / baseline <= 1 | {5.2 / 6.0:.3f} [{5.2 / 6.0:.3f}, {5.2 / 6.0:.3f}]")
+    assert checks[1].endswith("| met (the whole interval) |")
     assert "59 FPS | **missed**" in checks[2]
+    assert "| deep-L2S-para (free twists) | 5.00 | 5.40 | 5.20 |" in lines
     seq_row = next(row for row in lines if row.startswith("| deep-L2S-seq |"))
     assert seq_row.endswith(f"| {PAPER['mouse']['deep-L2S-seq']:.2f} |")  # the paper's real-data figure beside ours
     assert "| 8.00 (9/10) | 100 | 1000 | 30 |" in next(row for row in lines if row.startswith("| CNN-baseline |"))
     assert "| mouse | 5.00 | 7.50 | 1.50 |" in twists_section({"mouse": res})
 
 
-def test_hand_rows_use_nyu14_everywhere_and_a_missed_gain_is_flagged() -> None:
-    res = {"test_frames": 10, "table_set": "nyu14", "methods": {"baseline": _method(15.0), "para": _method(16.0), "seq": _method(15.5)}}
-    lines, checks = object_section("hand", res, None, Path("results"))
-    assert "0.971 (16.50 / 17.00 mm) | **missed**" in checks[0]  # NYU-14 means, not all keypoints'
-    assert "17.00 vs 16.00 mm | **missed**" in checks[1]
+def test_hand_rows_use_nyu14_everywhere_and_a_missed_gain_is_flagged(tmp_path: Path) -> None:
+    res = {"test_frames": 400, "table_set": "nyu14", "methods": {"baseline": _method(15.0), "para": _method(16.0), "seq": _method(15.5)}}
+    _errors(tmp_path, "hand", 0, baseline=_frames(16.0, seed=1), para=_frames(17.0, seed=1), seq=_frames(16.5, seed=1))
+    lines, checks = object_section("hand", res, {}, tmp_path)
+    assert "0.971 [0.971, 0.971] (mean of 1 seed; 16.50 / 17.00 mm at seed 0) | **missed**" in checks[0]  # NYU-14 means
+    assert "| **missed** |" in checks[1]
     assert next(row for row in lines if row.startswith("| deep-L2S-seq |")).startswith("| deep-L2S-seq | 16.50 | 15.50 |")
+
+
+def test_paired_interval_matches_scipys_bootstrap_and_pairing_narrows_it() -> None:
+    rng = np.random.default_rng(4)
+    hard = rng.gamma(2.0, 3.0, 500)  # frame difficulty, shared by both methods
+    a, b = 0.8 * hard + rng.normal(0, 0.2, 500), hard + rng.normal(0, 0.2, 500)
+    r = paired_ratio([a], [b], resamples=3000, seed=1)
+    ref = bootstrap((a, b), lambda x, y, axis=-1: x.mean(axis) / y.mean(axis), paired=True, vectorized=True,
+                    n_resamples=3000, method="percentile", rng=np.random.default_rng(2)).confidence_interval
+    assert abs(r.value - a.mean() / b.mean()) < 1e-12
+    assert abs(r.low - ref.low) < 0.01 and abs(r.high - ref.high) < 0.01
+    unpaired = paired_ratio([a], [rng.permutation(b)], resamples=3000, seed=1)  # same means, pairs broken
+    assert (r.high - r.low) < 0.5 * (unpaired.high - unpaired.low)

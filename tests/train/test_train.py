@@ -118,6 +118,14 @@ def test_deep_prior_bottleneck_is_pca_at_init(prepared) -> None:
     assert np.abs(out - recon).max() < 1e-4
 
 
+def test_deep_prior_always_has_a_bottleneck() -> None:
+    from train.models import DeepPrior
+
+    cfg = resolve("mouse", "deepprior", "tiny", ["pca_k=30"])
+    model = DeepPrior(cfg, skeletons.load("mouse"), 150.0)
+    assert model.prior.in_features == 14 < 3 * 5  # 30 asked, 3T = 15 coordinates: one fewer
+
+
 def test_augmentation_keeps_labels_on_the_image() -> None:
     """A bright dot at a keypoint's position moves with the keypoint."""
     img = torch.ones(1, 1, 64, 64)

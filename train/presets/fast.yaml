@@ -11,10 +11,16 @@ default:
   seq:
     net: {layers: [{out: 16, k: 3, stride: 2}, {out: 32, k: 3, stride: 2}], fc: [128]}
     input_px: 32
-    patch: 0.5
-    steps: 2500  # per stage; 1000 gave mouse seq/para 0.92, 2500 0.90 (val, 30k train)
+    # Patches from a 3x finer crop (para sees its block centres), 0.25 cube at 32 px: half para's pitch.
+    # Mouse, 4000 train / 500 val with arenas, 1000 steps per stage, seq / para on val: patch 0.5 from para's
+    # own crop, root at the crop centre 0.990; root at para's root estimate 0.973; + 3x crop, patch 0.25
+    # 0.959; patch 0.35 at 48 px 0.978; motion_scale 1.0 instead of 0.1 0.960 (3 of 5 stages reset).
+    upsample: 3
+    patch: 0.25
+    root_anchor: estimate
+    steps: 2500  # per stage; 1000 gave mouse seq/para 0.92, 2500 0.90 (val, 30k train, before the 3x crop)
     ablation_steps: 200
 fish:
-  seq: {steps: 2000, patch: 0.4}
+  seq: {steps: 2000, patch: 0.2}  # 10 mm at 32 px: 0.31 mm/px against the global crop's 0.78
 hand:
   seq: {steps: 2000}

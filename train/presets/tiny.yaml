@@ -11,5 +11,8 @@ default:
   seq:
     net: {layers: [{out: 8, k: 3, stride: 2}], fc: [32]}
     input_px: 16
+    upsample: 3
+    patch: 0.25
+    root_anchor: estimate
     steps: 20
     ablation_steps: 10
