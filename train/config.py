@@ -123,6 +123,8 @@ class TrainConfig:
     net: NetSpec = field(default_factory=NetSpec)
     gate_mm: NonNegativeFloat = 0.0  # object points: depth within nearest + gate (0: half the cube) ...
     floor_band: tuple[NonNegativeFloat, PositiveFloat] | None = None  # ... or (lo, hi) mm above the fitted floor plane
+    # Deep Prior's bottleneck, capped below 3T (train.models.bottleneck_size). Mouse val (4000 train with arenas,
+    # 3000 steps): k=5 12.22 mm, 8 10.33, 10 10.22, 14 9.92: the widest bottleneck wins, so 30 (14 for the mouse).
     pca_k: PositiveInt = 30
     # para's raw outputs x this are its twists (zero: the home pose at initialisation). Under Adam it sets how
     # fast the head moves joints: mouse val 6.29 mm at 0.1, 5.74 at 1.0, 5.80 at 3.0 (6k steps; baseline 5.66).
