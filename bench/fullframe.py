@@ -226,13 +226,17 @@ def tracking_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
 
 
 def speed_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
-    lines = ["| object | frames | size | infer track FPS (decode to written session) | where the time goes (s) |", "|---|---|---|---|---|"]
+    lines = ["| object | frames | size | infer track FPS (decode to written session) | its network alone, same run (FPS) "
+             "| where the time goes (s) |",
+             "|---|---|---|---|---|---|"]
     for obj, res in all_res.items():
         t = res.get("seq", {}).get("tracking")
         if t:
             sp = t["speed"]
             stages = ", ".join(f"{k} {v:.2f}" for k, v in sorted(sp["seconds_per_stage"].items(), key=lambda kv: -kv[1]))
-            lines.append(f"| {obj} | {sp['frames']} | {sp['size']} | {sp['fps']:.0f} | {stages} |")
+            net = sp["seconds_per_stage"].get("network")
+            net_fps = "-" if not net else f"{sp['frames'] / net:.0f}"
+            lines.append(f"| {obj} | {sp['frames']} | {sp['size']} | {sp['fps']:.0f} | {net_fps} | {stages} |")
     return lines
 
 
@@ -244,9 +248,9 @@ def markdown(all_res: dict[str, dict[str, Any]]) -> str:
              "cameras, 10% empty frames, 10% partly out of view in test_full; the mouse trained without mazes), para and seq of the "
              "fast preset without the roll-in ablation (mouse: para 6000 steps, seq 1000 per stage; fish and hand, to fit the session's "
              "CPU time: `--para-steps 3000 --seq-steps 500`). Errors over the report's keypoint set (NYU-14 for the hand). "
-             "A mean over found frames always stands beside the found rate. The paper tables above were made at `54272df`, "
-             "before the lab arenas (their crops had plain cage, tank and forearm backgrounds); `make paper-table` has not been run "
-             "again since.", "",
+             "A mean over found frames always stands beside the found rate."
+             + (f" Tracking (the last two tables) measured again {any_res['tracking_measured']}, on the same runs and data."
+                if any_res.get("tracking_measured") else ""), "",
              "### Full frames through detection (test_full: a new arena and camera pose per frame)", "",
              *full_frame_table(all_res, "full_frames"), "",
              "### Frames of recordings, one at a time, without and with the recording's background (sequences split)", "",
@@ -281,12 +285,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--para-steps", type=int, help="para's training steps (default: the fast preset's 6000)")
     ap.add_argument("--resume", action="store_true", help="reuse finished steps (results/fullframe/steps.json)")
     ap.add_argument("--measure-only", action="store_true", help="only the measurements, on runs already trained")
+    ap.add_argument("--tracking-only", action="store_true", help="measure tracking again, keep the other figures of results/fullframe")
     args = ap.parse_args(argv)
     env = {**os.environ, "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "egl")}
     started, sha = time.strftime("%Y-%m-%d %H:%M %Z"), commit()
     done = load_done(args.results) if args.resume else {}
     for obj in args.objects:
-        for step in [] if args.measure_only else plan(obj, args.size, args.data, args.runs, args.workers, args.seq_steps, args.para_steps):
+        steps = plan(obj, args.size, args.data, args.runs, args.workers, args.seq_steps, args.para_steps)
+        for step in [] if args.measure_only or args.tracking_only else steps:
             old = done.get(step.name)
             if old is not None and old.argv == step.argv:
                 print(f"== {step.name}: done by the invocation of {old.started} ({old.seconds:.0f} s)", flush=True)
@@ -296,6 +302,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             done[step.name] = step
             save_done(args.results, done)
         t0 = time.perf_counter()
+        if args.tracking_only:
+            res = json.loads((args.results / f"{obj}.json").read_text())
+            res["seq"]["tracking"] = tracking(args.runs / obj / "seq-fast", args.data / obj / "sequences", res["seq"]["crop"]["keypoints"])
+            res["tracking_measured"] = f"{started} at {sha[:10]}"
+            (args.results / f"{obj}.json").write_text(json.dumps(res, indent=1))
+            continue
         res = measure(obj, args.data, args.runs)
         res.update(measured=started, commit=sha, measure_seconds=time.perf_counter() - t0,
                    steps={s.name: s.seconds for s in done.values() if s.name.startswith(f"{obj}:")})

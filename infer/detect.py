@@ -511,11 +511,15 @@ def detect(depth_mm: np.ndarray, k: Intrinsics, t: Target, background: np.ndarra
     return misses[0] if len(misses) == 1 else Detection(None, f"on none of {len(misses)} floor planes: {misses[0].reason}", planes[0])
 
 
-def build_background(frames: np.ndarray | Iterable[np.ndarray], rows: int = 64) -> np.ndarray:
+def build_background(frames: np.ndarray | Iterable[np.ndarray], rows: int = 64, quantile: float = 0.5) -> np.ndarray:
     """Per-pixel median (H, W) float32 mm of frames (N, H, W) of one static camera, over the frames
     that have depth at that pixel (0 = hole; 0 where none has): what does not move. As depth-video
     rodent tools do, spread the frames over the recording so the animal is elsewhere in most.
-    Exact (numpy's median of the non-zero values), sorted ``rows`` image rows at a time."""
+    Exact (numpy's median of the non-zero values), sorted ``rows`` image rows at a time.
+    ``quantile`` above 0.5: the farther surface wins wherever the object was away for more than
+    1 - quantile of the frames (a mouse that sits still for most of a short clip)."""
+    if not 0 <= quantile <= 1:
+        raise ValueError(f"build_background: quantile={quantile}: expected a fraction in [0, 1]")
     stack = np.asarray(frames if isinstance(frames, np.ndarray) else np.stack(list(frames)))
     if stack.ndim != 3 or len(stack) == 0:
         raise ValueError(f"build_background: expected frames (N, H, W) with N >= 1, got shape {stack.shape}")
@@ -527,7 +531,9 @@ def build_background(frames: np.ndarray | Iterable[np.ndarray], rows: int = 64) 
         block = np.sort(np.where(np.isfinite(stack[:, r : r + rows]), stack[:, r : r + rows], 0), axis=0)
         valid = (block > 0).sum(0)
         first = n - valid  # holes (0) sort first
-        lo = np.take_along_axis(block, np.minimum(first + np.maximum(valid - 1, 0) // 2, n - 1)[None], 0)[0].astype(np.float64)
-        hi = np.take_along_axis(block, np.minimum(first + valid // 2, n - 1)[None], 0)[0].astype(np.float64)
-        out[r : r + rows] = np.where(valid > 0, (lo + hi) / 2, 0)
+        pos = quantile * np.maximum(valid - 1, 0)  # numpy's linear interpolation between order statistics
+        lo = np.take_along_axis(block, np.minimum(first + np.floor(pos).astype(int), n - 1)[None], 0)[0].astype(np.float64)
+        hi = np.take_along_axis(block, np.minimum(first + np.ceil(pos).astype(int), n - 1)[None], 0)[0].astype(np.float64)
+        frac = pos - np.floor(pos)
+        out[r : r + rows] = np.where(valid > 0, lo + frac * (hi - lo), 0)
     return out

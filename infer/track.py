@@ -45,14 +45,20 @@ class TrackSettings:
     """How the tracker finds and follows the object (saved with the session)."""
 
     chunk: int = 128  # frames per batch and per atomically written chunk
-    fg_mm: float = 10.0  # foreground: this much nearer than the background
-    stride: int = 4  # foreground mask on every stride-th pixel
-    min_area: float = 0.02  # smallest blob, fraction of the cube's image area
+    fg_mm: float = 10.0  # foreground: this much nearer than the background (at least) ...
+    noise_k: float = 3.0  # ... or this many times the pixel's noise ...
+    fg_max_mm: float = 25.0  # ... but never more
+    stride: int = 0  # foreground mask on every stride-th pixel (0: the cube spans at least 24 of them, at most every 4th)
+    min_area: float = 0.02  # smallest blob, fraction of the cube's image area at the blob's depth
+    min_density: float = 0.35  # a blob's foreground over its pixels grown by one: speckle is sparse, a body is not
     max_jump: float = 0.5  # cubes: a blob farther than this from frame t-1's estimate is another object
     min_confidence: float = 0.5
+    keep_confidence: float = 0.3  # a lone weaker frame inside a track is kept
+    min_run: int = 2  # frames: a shorter run of found frames between lost ones is dropped
     redetect_every: int = 4  # frames: in a run of weak estimates, the estimator's detection on every this-th
     conf_tol: float = 0.25  # cubes: a keypoint is on the object when foreground lies this near its depth
     background_frames: int = 32
+    background_quantile: float = 0.8  # the farther surface where the object was away for over a fifth of the frames
     refine_stride: int = 2  # every this-th pixel of the cube's window makes the centre of mass
     background: bool = True  # False: the estimator's detection on every frame (an object that never moves)
     twists: bool = True  # also store para's twists (one more pass of its trunk)
@@ -72,11 +78,30 @@ class Timer:
         self.seconds[stage] += time.perf_counter() - t
 
 
-def build_background(rec: Recording, n: int = 32) -> np.ndarray:
-    """Per-pixel median (H, W) float32 mm of ``n`` frames spread over the recording
-    (:func:`infer.detect.build_background`): the scene without the moving object, provided it moves."""
+def build_background(rec: Recording, n: int = 32, quantile: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
+    """(depth, noise) (H, W) float32 mm of ``n`` frames spread over the recording: the per-pixel
+    ``quantile`` (:func:`infer.detect.build_background`), the scene without the moving object
+    provided it moves, and the per-pixel sensor noise (interquartile range / 1.349, a robust sigma).
+    Above the median, as a mouse may sit still for most of a short clip: the synthetic sequences'
+    1 s clips put the mouse's body into the median background, and the tracker lost it."""
     idx = np.unique(np.linspace(0, len(rec) - 1, min(n, len(rec))).round().astype(int))
-    return np.asarray(detect_background(np.stack([rec.read(i, i + 1)[0] for i in idx])), np.float32)
+    stack = np.stack([rec.read(i, i + 1)[0] for i in idx])
+    return background_and_noise(stack, quantile)
+
+
+def background_and_noise(stack: np.ndarray, quantile: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
+    """(depth, noise) of frames (N, H, W), as :func:`build_background`."""
+    q25, q75 = (detect_background(stack, quantile=q) for q in (0.25, 0.75))
+    bg = np.asarray(detect_background(stack, quantile=quantile), np.float32)
+    noise = ((q75 - q25) / 1.349).astype(np.float32)
+    return bg, noise
+
+
+def auto_stride(k: Intrinsics, cube: float, background: np.ndarray | None) -> int:
+    """The foreground grid's stride: the cube at the background's median depth spans >= 24 strided pixels
+    (a mouse 1 m below a Kinect v2 is 3 pixels wide at stride 4), at most 4."""
+    z = float(np.median(background[background > 0])) if background is not None and (background > 0).any() else 1000.0
+    return int(np.clip(k.fx * cube / z // 24, 1, 4))
 
 
 def back_project(k: Intrinsics, u: np.ndarray, v: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -87,48 +112,104 @@ def back_project(k: Intrinsics, u: np.ndarray, v: np.ndarray, z: np.ndarray) -> 
 class Tracker:
     """Tracks one object through chunks; ``center`` (3,) mm is the last estimate's (NaN: lost)."""
 
-    def __init__(self, est: PoseEstimator, k: Intrinsics, background: np.ndarray | None, settings: TrackSettings = TrackSettings()):
+    def __init__(self, est: PoseEstimator, k: Intrinsics, background: np.ndarray | None, settings: TrackSettings = TrackSettings(),
+                 noise: np.ndarray | None = None):
         self.est, self.k, self.bg, self.s = est, k, background, settings
         self.cube, self.floor = est.cube_mm, floor_of(est.cfg)
         self.gate = est.cfg.gate_mm if est.cfg.gate_mm > 0 else self.cube / 2
         self.center = np.full(3, np.nan)
         self.planes: dict[tuple[int, int], tuple[np.ndarray, float] | None] = {}
         self.timer = Timer()
-        z = float(np.median(background[background > 0])) if background is not None and (background > 0).any() else 1000.0
-        side = k.fx * self.cube / z  # the cube's image size at the background's depth (px)
-        self.min_area_ds = settings.min_area * side**2 / settings.stride**2
-        self.max_jump_px = settings.max_jump * side
-        self.bg_ds = None if background is None else background[:: settings.stride, :: settings.stride]
+        self.masks: np.ndarray | None = None  # the chunk's clean foreground (n, h, w), for confidence
+        self.still = np.zeros(0, bool)  # per frame of the chunk: its guess is the last centre (no blob left)
+        self.prev: tuple[np.ndarray, np.ndarray] | None = None  # the last chunk's last frame and its keypoints (NaN: lost)
+        self.stride = settings.stride or auto_stride(k, self.cube, background)
+        self.noise = noise
+        self.bg_ds = None if background is None else background[:: self.stride, :: self.stride]
+        # foreground: nearer than the background by fg_mm, or by noise_k sigma where the sensor is noisier
+        # (Kinect v2 floors 1 m away), at most by fg_max_mm (a still mouse widens its pixels' spread)
+        thr = np.float32(settings.fg_mm) if noise is None else np.clip(settings.noise_k * noise, settings.fg_mm, settings.fg_max_mm)
+        self.fg_full = thr
+        typical = float(np.nanmedian(noise[background > 0])) if noise is not None and (background > 0).any() else 2.0
+        self.still_tol = max(3 * typical, 4.0)
+        self.fg_ds = thr if noise is None else thr[:: self.stride, :: self.stride]
         self.twists = settings.twists and type(est.model).__name__ == "Para"
 
     # -- detection and association -------------------------------------------------------------
-    def foreground(self, frames: np.ndarray) -> np.ndarray:
-        """(n, h, w) bool on the strided grid: depth nearer than the background by ``fg_mm``."""
-        s = self.s.stride
-        d = frames[:, ::s, ::s].astype(np.float32)
-        return (d > 0) & ((self.bg_ds == 0) | (self.bg_ds - d > self.s.fg_mm))  # bg 0: never any depth there
+    def planes_state(self) -> dict[str, np.ndarray]:
+        """The floor-plane cache as arrays (chunk files hold it, for an exact resume)."""
+        keys = sorted(self.planes)
+        ok = [self.planes[k] is not None for k in keys]
+        rows = [np.r_[self.planes[k][0], self.planes[k][1]] if self.planes[k] is not None else np.zeros(4) for k in keys]
+        return {"state_plane_keys": np.array(keys, np.int64).reshape(-1, 2), "state_plane_ok": np.array(ok, bool),
+                "state_planes": np.array(rows, np.float64).reshape(-1, 4)}
 
-    def blob_guess(self, depth: np.ndarray, mask: np.ndarray, last: np.ndarray) -> np.ndarray | None:
-        """Centre of mass (3,) mm of the chosen blob of ``mask`` (h, w), or None."""
-        s = self.s.stride
-        n, labels, stats, cents = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
-        ok = [j for j in range(1, n) if stats[j, cv2.CC_STAT_AREA] >= self.min_area_ds]
-        if not ok:
+    def load_planes(self, state: dict[str, np.ndarray]) -> None:
+        for key, ok, row in zip(state["state_plane_keys"], state["state_plane_ok"], state["state_planes"], strict=True):
+            self.planes[(int(key[0]), int(key[1]))] = (row[:3].copy(), float(row[3])) if ok else None
+
+    def foreground(self, frames: np.ndarray) -> np.ndarray:
+        """(n, h, w) bool on the strided grid: depth nearer than the background by ``fg_mm``, speckle removed."""
+        s = self.stride
+        d = frames[:, ::s, ::s].astype(np.float32)
+        fg = (d > 0) & ((self.bg_ds == 0) | (self.bg_ds - d > self.fg_ds))  # bg 0: never any depth there
+        # a pixel is foreground where most of its 3x3 neighbourhood is: sensor speckle is single pixels
+        return np.stack([cv2.medianBlur(m.view(np.uint8), 3) for m in fg]).astype(bool)
+
+    def blobs(self, depth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, list[tuple[int, np.ndarray, float]]]:
+        """Labels (h, w) of ``mask``'s blobs, parts less than two strided pixels apart joined (a mouse's
+        head and back, split where the body is within ``fg_mm`` of the floor, are one), and, of those with
+        enough foreground for the object at their own depth (``min_area`` of the cube's image area
+        there), (label, centroid (u, v) ds px, depth mm). Sensor noise (ToF speckle, flying pixels)
+        makes many blobs of a few pixels: none passes; joined, they are sparse (``min_density`` of
+        the joined blob's pixels are foreground), and a sparse blob is not kept either."""
+        s, k = self.stride, self.k
+        n, grown = cv2.connectedComponents(cv2.dilate(mask.view(np.uint8), np.ones((3, 3), np.uint8)), connectivity=8)
+        labels = np.where(mask, grown, 0)
+        area, spread = np.bincount(labels.ravel(), minlength=n), np.bincount(grown.ravel(), minlength=n)
+        keep = []
+        for j in np.flatnonzero((area[1:] >= 2) & (area[1:] >= self.s.min_density * spread[1:])) + 1:
+            v, u = np.nonzero(labels == j)
+            z = depth[v * s, u * s]
+            z = float(np.median(z[z > 0])) if (z > 0).any() else 0.0
+            if z > 0 and area[j] >= self.s.min_area * (k.fx * self.cube / z / s) ** 2:
+                keep.append((int(j), np.array([u.mean(), v.mean()]), z))
+        return labels, keep
+
+    def clean(self, labels: np.ndarray, keep: list[tuple[int, np.ndarray, float]]) -> np.ndarray:
+        """The foreground of the kept blobs only (h, w) bool."""
+        return np.isin(labels, [j for j, _, _ in keep]) if keep else np.zeros(labels.shape, bool)
+
+    def blob_guess(self, depth: np.ndarray, labels: np.ndarray, keep: list[tuple[int, np.ndarray, float]],
+                   last: np.ndarray) -> np.ndarray | None:
+        """Centre of mass (3,) mm of the blob nearest ``last`` (within ``max_jump`` cubes), else of the
+        largest (a top view) or the nearest to the camera (a front view), or None."""
+        self.jumped = False
+        if not keep:
             return None
-        j = max(ok, key=lambda j: stats[j, cv2.CC_STAT_AREA])
+        s = self.stride
+        if self.floor is None:  # a front view: the object is the nearest thing (training's depth gate)
+            j = min(keep, key=lambda b: b[2])[0]
+        else:
+            areas = {j: int((labels == j).sum()) for j, _, _ in keep}
+            j = max(areas, key=areas.get)
         if np.isfinite(last).all():
             uv = project(self.k, last) / s
-            dist = {i: float(np.hypot(*(cents[i] - uv))) for i in ok}
-            near = min(ok, key=dist.get)
-            if dist[near] * s <= self.max_jump_px:
+            jump = self.s.max_jump * self.k.fx * self.cube / last[2] / s  # ds px at the last estimate's depth
+            dist = {i: float(np.hypot(*(c - uv))) for i, c, _ in keep}
+            near = min(dist, key=dist.get)
+            self.jumped = dist[near] > jump
+            if not self.jumped:
                 j = near
         v, u = np.nonzero(labels == j)
         z = depth[v * s, u * s].astype(np.float64)
-        return back_project(self.k, u * s, v * s, z).mean(0)
+        ok = z > 0
+        return back_project(self.k, u[ok] * s, v[ok] * s, z[ok]).mean(0)
 
     # -- centring and crops --------------------------------------------------------------------
     def plane(self, depth: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, float] | None:
-        """The floor plane near ``c``: fitted once per 32-px image cell on the background."""
+        """The floor plane near ``c``: fitted once per 32-px image cell on the background, around the
+        first centre there (saved with each chunk, so a resumed run has the same planes)."""
         if self.floor is None:
             return None
         if self.bg is None:
@@ -208,21 +289,46 @@ class Tracker:
             return self.est.model.twists(img)[: len(images)].numpy()
 
     # -- confidence ----------------------------------------------------------------------------
-    def confidence(self, frames: np.ndarray, kps: np.ndarray) -> np.ndarray:
-        """(n,) fraction of each estimate's keypoints (n, T, 3) whose 5x5 pixel neighbourhood holds a
-        foreground pixel within ``conf_tol`` cubes of the keypoint's depth."""
+    def confidence(self, frames: np.ndarray, kps: np.ndarray, masks: np.ndarray | None = None,
+                   centers: np.ndarray | None = None) -> np.ndarray:
+        """(n,) fraction of each estimate's keypoints (n, T, 3) near which the object is seen at the
+        keypoint's depth (within ``conf_tol`` cubes): a pixel of a kept foreground blob (``masks``, the
+        strided clean foreground; 3x3 around it; or, in a top view, a pixel in the floor band above the
+        floor plane at ``centers``) or, without a background, any depth (5x5)."""
         n, h, w = frames.shape
         uv = np.round(project(self.k, kps.astype(np.float64))).astype(int)  # (n, T, 2)
-        off = np.arange(-2, 3)
-        uu = np.clip(uv[..., 0, None, None] + off[None, :], 0, w - 1)  # (n, T, 1, 5)
-        vv = np.clip(uv[..., 1, None, None] + off[:, None], 0, h - 1)  # (n, T, 5, 1)
-        d = frames[np.arange(n)[:, None, None, None], vv, uu].astype(np.float32)  # (n, T, 5, 5)
-        ok = (d > 0) & (np.abs(d - kps[..., 2, None, None]) < self.s.conf_tol * self.cube)
-        if self.bg is not None:
-            b = self.bg[vv, uu]
-            ok &= (b == 0) | (b - d > self.s.fg_mm)
         inside = (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
+        if masks is None:
+            off, step = np.arange(-2, 3), 1
+        else:
+            s = self.stride
+            off, step = np.arange(-1, 2) * s, s
+            uv = (uv // s) * s
+        uu = np.clip(uv[..., 0, None, None] + off[None, :], 0, (w - 1) // step * step)  # (n, T, 1, m)
+        vv = np.clip(uv[..., 1, None, None] + off[:, None], 0, (h - 1) // step * step)  # (n, T, m, 1)
+        rows = np.arange(n)[:, None, None, None]
+        d = frames[rows, vv, uu].astype(np.float32)
+        ok = (d > 0) & (np.abs(d - kps[..., 2, None, None]) < self.s.conf_tol * self.cube)
+        if masks is not None:
+            seen = masks[rows, vv // step, uu // step]
+            if self.floor is not None and centers is not None:  # or in the floor band: a still body is in the background
+                seen |= self.in_band(frames, centers, uu, vv, d)
+            ok &= seen
         return (ok.any((-1, -2)) & inside).mean(-1)
+
+    def in_band(self, frames: np.ndarray, centers: np.ndarray, uu: np.ndarray, vv: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """Whether pixels (uu, vv) at depths ``d`` (n, T, m, m) of each frame lie in the floor band
+        above the floor plane at that frame's centre (n, 3): object, not floor (above it by more than
+        3 sigma of the image's typical noise; a pixel's own spread is wide where the object moved) and not wall top."""
+        out = np.zeros(d.shape, bool)
+        for i, c in enumerate(centers):
+            pl = self.plane(frames[i], c) if np.isfinite(c).all() else None
+            if pl is None:
+                continue
+            pts = back_project(self.k, uu[i].astype(np.float32), vv[i].astype(np.float32), d[i])
+            h = pts @ pl[0].astype(np.float32) - np.float32(pl[1])
+            out[i] = (d[i] > 0) & (h > max(self.floor[0], self.still_tol)) & (h < self.floor[1])
+        return out
 
     # -- one chunk -----------------------------------------------------------------------------
     def track_chunk(self, frames: np.ndarray) -> dict[str, np.ndarray]:
@@ -237,24 +343,77 @@ class Tracker:
         idx = np.array([i for i, g in enumerate(guesses) if g is not None], int)
         if len(idx):
             self._estimate(frames, idx, np.stack([guesses[i] for i in idx]), out)
+        with self.timer("confidence"):
+            self._resolve_still(frames, out)
         with self.timer("detect"):
             self._redetect(frames, out)
+        self._bridge(out)
+        self._drop_short_runs(out)
+        out["keypoints_raw"][~out["found"]] = np.nan
+        if "twists" in out:
+            out["twists"][~out["found"]] = np.nan
+        self.prev = (frames[-1].copy(), out["keypoints_raw"][-1].copy())
         found = np.flatnonzero(out["found"])
-        self.center = out["keypoints_raw"][found[-1]].mean(0).astype(np.float64) if len(found) and found[-1] == n - 1 else np.full(3, np.nan)
+        if len(found):  # kept while lost: an object that stopped in the background is looked for where it was
+            self.center = out["keypoints_raw"][found[-1]].mean(0).astype(np.float64)
         return out
 
     def _guesses(self, frames: np.ndarray) -> list[np.ndarray | None]:
         """Per frame a first centre (3,) mm from the foreground blob chosen by the previous frame's
-        centre, or None (no background: left to :meth:`_redetect`)."""
-        if self.bg is None:
+        centre, else that centre when no blob is left (the object stopped), or None (no background:
+        left to :meth:`_redetect`)."""
+        if self.bg is None or self.floor is None:  # a front view: a hand stays put in front of a body, in the background
+            self.still = np.zeros(len(frames), bool)
             return [None] * len(frames)
         masks = self.foreground(frames)
         last, out = self.center, []
-        for d, m in zip(frames, masks, strict=True):
-            g = self.blob_guess(d, m, last)
+        self.still = np.zeros(len(frames), bool)
+        for i, (d, m) in enumerate(zip(frames, masks, strict=True)):
+            labels, keep = self.blobs(d, m)
+            masks[i] = self.clean(labels, keep)
+            g = self.blob_guess(d, labels, keep, last)
+            if g is None and np.isfinite(last).all():
+                g, self.still[i] = last, True  # no blob at all: an object that stopped is in the background
             out.append(g)
-            last = g if g is not None else last
+            if g is not None and not (self.jumped and np.isfinite(last).all()):
+                last = g  # a blob far from the last centre may be clutter: keep looking where the object was
+        self.masks = masks
         return out
+
+    def unchanged(self, now: np.ndarray, before: np.ndarray, kps: np.ndarray) -> float:
+        """How little the cube's window around keypoints (T, 3) changed from ``before`` to ``now``, in
+        [0, 1]: 1 when fewer pixels than ``min_area`` of the cube changed by more than ``still_tol``
+        (3 sigma of the image's typical noise; 3x3 median, as speckle is single pixels), 0 from twice
+        that: an object that left shows what was behind it, over its whole area."""
+        c = kps.mean(0).astype(np.float64)
+        k, s = self.k, self.stride
+        size = k.fx * self.cube / c[2]
+        u, v = project(k, c)
+        u0, v0 = max(int(u - size / 2), 0), max(int(v - size / 2), 0)
+        u1, v1 = min(int(u + size / 2) + 1, k.width), min(int(v + size / 2) + 1, k.height)
+        if u1 - u0 < 3 or v1 - v0 < 3:
+            return 0.0
+        a = now[v0:v1:s, u0:u1:s].astype(np.float32)
+        b = before[v0:v1:s, u0:u1:s].astype(np.float32)
+        changed = ((a > 0) != (b > 0)) | (np.abs(a - b) > self.still_tol)
+        n = int(cv2.medianBlur(changed.view(np.uint8), 3).sum())
+        limit = self.s.min_area * (size / s) ** 2
+        return float(np.clip(2 - n / limit, 0, 1))
+
+    def _resolve_still(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
+        """In order, a still frame (its guess the last centre) is found when its estimate is confident
+        (the floor band shows the body) or the frame before it was found and the window did not change."""
+        for i in np.flatnonzero(self.still):
+            if i > 0:
+                before, kps = (frames[i - 1], out["keypoints_raw"][i - 1]) if out["found"][i - 1] else (None, None)
+            else:
+                before, kps = self.prev or (None, None)
+            lost = before is None or not np.isfinite(kps).all()
+            conf = max(out["confidence"][i], 0.0 if lost else self.unchanged(frames[i], before, kps))
+            keep = conf >= self.s.min_confidence
+            out["confidence"][i] = conf
+            out["found"][i] = keep
+            out["source"][i] = TRACKED if keep else NOT_FOUND
 
     def _estimate(self, frames: np.ndarray, idx: np.ndarray, guesses: np.ndarray, out: dict[str, np.ndarray]) -> None:
         """Crop, network and re-centring passes for frames ``idx`` (m,) from centres (m, 3)."""
@@ -268,33 +427,63 @@ class Tracker:
             if p < self.est.recentre:
                 centers = kps.mean(1)
         with self.timer("confidence"):
-            conf = self.confidence(frames[idx], kps)
-        good = conf >= self.s.min_confidence
+            conf = self.confidence(frames[idx], kps, None if self.masks is None else self.masks[idx], centers)
+        good = (conf >= self.s.min_confidence) | self.still[idx]  # still frames: decided by _resolve_still
         out["confidence"][idx] = conf
         out["center"][idx] = centers
-        out["keypoints_raw"][idx[good]] = kps[good]
+        out["keypoints_raw"][idx] = kps  # those of frames not found end as NaN (track_chunk)
         out["found"][idx[good]] = True
         out["source"][idx[good]] = TRACKED
-        if self.twists and good.any():
+        if self.twists:
             with self.timer("network"):
-                out["twists"][idx[good]] = self.para_twists(images)[good]
+                out["twists"][idx] = self.para_twists(images)
 
     def _redetect(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
         """The estimator's own detection for frames with a weak estimate (or all, without a
         background); kept where it is confident and beats the tracked one."""
-        weak = np.flatnonzero(~out["found"] & ((out["confidence"] > 0) | (self.bg is None)))
-        weak = self._spaced(weak)
+        every = self.bg is None or self.floor is None  # front views: the estimator's detection on every frame
+        weak = np.flatnonzero(~out["found"] & ((out["confidence"] > 0) | every))
+        weak = weak if every else self._spaced(weak)
         if not len(weak):
             return
         res = self.est.estimate_batch([frames[i] for i in weak], [self.k] * len(weak), background=self.bg)
         for i, r in zip(weak, res, strict=True):
             if not r.found:
                 continue
-            conf = float(self.confidence(frames[i : i + 1], r.keypoints[None])[0])
+            masks = None if self.masks is None or self.floor is None else self.masks[i : i + 1]
+            conf = float(self.confidence(frames[i : i + 1], r.keypoints[None], masks, r.center[None])[0])
             if conf >= self.s.min_confidence and conf > out["confidence"][i]:
                 out["found"][i], out["source"][i], out["confidence"][i] = True, DETECTED, conf
                 out["keypoints_raw"][i], out["center"][i] = r.keypoints, r.center
 
+
+    def _bridge(self, out: dict[str, np.ndarray]) -> None:
+        """A single weak frame (confidence >= ``keep_confidence``) between two found ones is found: a
+        track continues on weaker evidence than it starts on (hysteresis)."""
+        f, c = out["found"], out["confidence"]
+        gap = np.flatnonzero(~f[1:-1] & f[:-2] & f[2:] & (c[1:-1] >= self.s.keep_confidence)) + 1
+        for i in gap:
+            if np.isfinite(out["keypoints_raw"][i]).all():
+                f[i], out["source"][i] = True, TRACKED
+
+    def _drop_short_runs(self, out: dict[str, np.ndarray]) -> None:
+        """Found frames in a run shorter than ``min_run`` between not-found ones are not found (as a
+        tracker's minimum hits): a body stays in view for more than a frame, speckle and flying pixels
+        do not. A run touching the chunk's end is kept; one at its start counts the last chunk's frame."""
+        f, n = out["found"], len(out["found"])
+        prev = np.isfinite(self.center).all()
+        i = 0
+        while i < n:
+            if not f[i]:
+                i += 1
+                continue
+            j = i
+            while j < n and f[j]:
+                j += 1
+            if j - i < self.s.min_run and j < n and not (i == 0 and prev):
+                f[i:j] = False
+                out["source"][i:j] = NOT_FOUND
+            i = j
 
     def _spaced(self, weak: np.ndarray) -> np.ndarray:
         """Of a run of weak frames, every ``redetect_every``-th (detection costs ~10-100 ms a frame)."""
@@ -324,18 +513,24 @@ def track(rec: Recording, est: PoseEstimator, k: Intrinsics, out: Path, name: st
     writer = SessionWriter(out, name, session_meta(rec, est, k, settings), resume)
     start = writer.next_frame()
     times = rec.timestamps if rec.timestamps is not None else np.arange(len(rec)) / fps
-    bg_file = writer.partial / "background.npy"
+    bg_file = writer.partial / "background.npy"  # (2, H, W): depth and noise
     t0 = time.perf_counter()
     if bg_file.is_file():
-        background = np.load(bg_file)
-    else:
-        background = build_background(rec, settings.background_frames) if settings.background else np.zeros(0, np.float32)
-        np.save(bg_file.with_suffix(".tmp.npy"), background)
+        background, noise = np.load(bg_file)
+    elif settings.background:
+        background, noise = build_background(rec, settings.background_frames, settings.background_quantile)
+        np.save(bg_file.with_suffix(".tmp.npy"), np.stack([background, noise]))
         bg_file.with_suffix(".tmp.npy").replace(bg_file)
-    tracker = Tracker(est, k, background if background.size else None, settings)
+    else:
+        background = noise = None
+    tracker = Tracker(est, k, background, settings, noise)
     tracker.timer.seconds["background"] = time.perf_counter() - t0
-    if start > 0:
-        tracker.center = writer.load_chunk(writer.done()[-1])["state_center"]
+    if start > 0:  # the tracker's state after the last whole chunk: its centre, last frame and keypoints
+        last = writer.load_chunk(writer.done()[-1])
+        tracker.center = last["state_center"]
+        tracker.prev = (rec.read(start - 1, start)[0], last["keypoints_raw"][-1])
+        if "state_planes" in last:
+            tracker.load_planes(last)
     bar = tqdm(total=len(rec), initial=start, unit="frame", desc=f"track {name}", disable=not progress, smoothing=0.1)
     threads = torch.get_num_threads()
     torch.set_num_threads(settings.threads)
@@ -344,7 +539,7 @@ def track(rec: Recording, est: PoseEstimator, k: Intrinsics, out: Path, name: st
         for s, frames in _prefetch(rec.chunks(start, settings.chunk), tracker.timer):
             res = tracker.track_chunk(frames)
             res.update(frame=np.arange(s, s + len(frames), dtype=np.int64), timestamp=np.asarray(times[s : s + len(frames)], np.float64),
-                       state_center=tracker.center)
+                       state_center=tracker.center, **tracker.planes_state())
             with tracker.timer("write"):
                 writer.write_chunk(s, res)
             bar.update(len(frames))

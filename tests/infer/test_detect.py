@@ -155,6 +155,11 @@ def test_background_median_is_numpy_s_median_of_the_non_zero_values() -> None:
     assert bg[0, 0] == 0 and bg[1, 1] == frames[0, 1, 1]
     with pytest.raises(ValueError, match="expected frames"):
         build_background(frames[0])
+    q8 = build_background(frames, quantile=0.8)
+    for v, u in np.ndindex(bg.shape):
+        vals = frames[:, v, u][frames[:, v, u] > 0]
+        oracle[v, u] = np.quantile(vals, 0.8) if len(vals) else 0
+    assert np.allclose(q8, oracle, atol=1e-3)
 
 
 def test_tilt_is_the_cross_product_of_the_point_cloud_s_tangents() -> None:

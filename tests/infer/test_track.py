@@ -49,7 +49,7 @@ def test_tracks_through_the_absence(seq, run: Path, tmp_path: Path) -> None:
     rec, _ = seq
     data, attrs = read_session(_track(seq, run, tmp_path)["h5"])
     np.testing.assert_array_equal(data["found"], rec.present)  # lost exactly while out of view, found again after
-    assert (data["confidence"][~rec.present] == 0).all() and (data["confidence"][rec.present] >= 0.5).all()
+    assert (data["confidence"][~rec.present] < 0.5).all() and (data["confidence"][rec.present] >= 0.5).all()
     err = np.linalg.norm(data["keypoints_raw"] - rec.keypoints, axis=-1).mean(-1)[rec.present]
     est = PoseEstimator.load(run)
     per_frame = [est.estimate(f, rec.intrinsics) for f in rec.frames[rec.present]]
@@ -124,3 +124,41 @@ def test_track_files_uses_the_camera_preset(seq, run: Path, tmp_path: Path) -> N
     with pytest.raises(ValueError, match="primesense is 640x480 but .* has 320x240 frames"):
         track_files(folder / "recording.npy", run, tmp_path, camera="primesense", progress=False)
     assert not list(tmp_path.iterdir())
+
+
+def _track_frames(frames: np.ndarray, rec: SyntheticRecording, run: Path, tmp_path: Path) -> dict:
+    from infer.readers.stack import write_stack
+
+    path = write_stack(tmp_path / "frames.npy", frames)
+    return read_session(track(open_recording(path), PoseEstimator.load(run), rec.intrinsics, tmp_path / "out", "s",
+                              TrackSettings(chunk=8), progress=False)["h5"])[0]
+
+
+def test_sensor_speckle_is_not_an_object(seq, run: Path, tmp_path: Path) -> None:
+    """Kinect v2-like noise (3 mm rms per pixel and frame, its sigma at 1.8 m; 1% flying pixels 5-30 cm nearer): the mouse is
+    found exactly while in view, and nothing is reported while it is away."""
+    rec, _ = seq
+    rng = np.random.default_rng(5)
+    noisy = rec.frames.astype(np.float32) + rng.normal(0, 3, rec.frames.shape)
+    fly = rng.random(rec.frames.shape) < 0.01
+    noisy[fly] -= rng.uniform(50, 300, fly.sum())
+    noisy = np.where(rec.frames > 0, np.clip(noisy, 1, 65535), 0).astype(np.uint16)
+    data = _track_frames(noisy, rec, run, tmp_path)
+    np.testing.assert_array_equal(data["found"], rec.present)
+
+
+def test_a_mouse_that_stops_is_tracked_and_one_that_leaves_is_not(seq, run: Path, tmp_path: Path) -> None:
+    """The mouse walks for 6 frames, then sits still for 20 (the background, a per-pixel quantile of the
+    clip, now holds its body), then vanishes for 6: found in the 26, at the moving frames' accuracy,
+    and not in the last 6."""
+    rec, _ = seq
+    moving, still = np.arange(6), np.full(20, 5)
+    empty = np.full(6, ABSENT[0])  # a frame of the same arena without the mouse
+    order = np.concatenate([moving, still, empty])
+    rng = np.random.default_rng(6)
+    frames = rec.frames[order].astype(np.float32) + rng.normal(0, 2, (len(order), *rec.frames.shape[1:]))
+    frames = np.where(rec.frames[order] > 0, frames, 0).astype(np.uint16)
+    data = _track_frames(frames, rec, run, tmp_path)
+    assert data["found"][:26].all() and not data["found"][26:].any(), data["found"].astype(int)
+    err = np.linalg.norm(data["keypoints_raw"][:26] - rec.keypoints[order[:26]], axis=-1).mean(-1)
+    assert err[6:].mean() < 1.5 * err[:6].mean() + 2, (err[:6].mean(), err[6:].mean())
