@@ -55,7 +55,7 @@ demo: $(STAMP)
 # The paper's protocol on the synthetic benchmark: data, five methods per object, eval, RESULTS.md.
 # CPU default: fast preset and the "table" sizes (about an hour on 2 cores); PRESET=paper uses the paper's sizes.
 TABLE_SIZE ?= $(if $(filter paper,$(PRESET)),full,table)
-TABLE_ARGS ?=  # e.g. --resume --redo seq eval: reuse finished steps, run those again
+TABLE_ARGS ?=  # e.g. --resume --redo seq eval: reuse finished steps, run those again; --seeds 1 2 --resume: more seeds
 paper-table: $(STAMP)
 	$(PY) -m bench.paper_table --preset $(PRESET) --size $(TABLE_SIZE) --workers $(WORKERS) $(TABLE_ARGS)
 

@@ -29,8 +29,8 @@ import cv2
 import numpy as np
 import torch
 
-from infer.detect import build_background as detect_background
 from infer.estimator import PoseEstimator
+from infer.foreground import Foreground, back_project, build_background
 from infer.readers import Recording
 from infer.session import SessionMeta, SessionWriter
 from synth.camera import Intrinsics, project
@@ -78,37 +78,6 @@ class Timer:
         self.seconds[stage] += time.perf_counter() - t
 
 
-def build_background(rec: Recording, n: int = 32, quantile: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
-    """(depth, noise) (H, W) float32 mm of ``n`` frames spread over the recording: the per-pixel
-    ``quantile`` (:func:`infer.detect.build_background`), the scene without the moving object
-    provided it moves, and the per-pixel sensor noise (interquartile range / 1.349, a robust sigma).
-    Above the median, as a mouse may sit still for most of a short clip: the synthetic sequences'
-    1 s clips put the mouse's body into the median background, and the tracker lost it."""
-    idx = np.unique(np.linspace(0, len(rec) - 1, min(n, len(rec))).round().astype(int))
-    stack = np.stack([rec.read(i, i + 1)[0] for i in idx])
-    return background_and_noise(stack, quantile)
-
-
-def background_and_noise(stack: np.ndarray, quantile: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
-    """(depth, noise) of frames (N, H, W), as :func:`build_background`."""
-    q25, q75 = (detect_background(stack, quantile=q) for q in (0.25, 0.75))
-    bg = np.asarray(detect_background(stack, quantile=quantile), np.float32)
-    noise = ((q75 - q25) / 1.349).astype(np.float32)
-    return bg, noise
-
-
-def auto_stride(k: Intrinsics, cube: float, background: np.ndarray | None) -> int:
-    """The foreground grid's stride: the cube at the background's median depth spans >= 24 strided pixels
-    (a mouse 1 m below a Kinect v2 is 3 pixels wide at stride 4), at most 4."""
-    z = float(np.median(background[background > 0])) if background is not None and (background > 0).any() else 1000.0
-    return int(np.clip(k.fx * cube / z // 24, 1, 4))
-
-
-def back_project(k: Intrinsics, u: np.ndarray, v: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Pixels (u, v) at depth z mm -> camera-frame points (..., 3) mm."""
-    return np.stack([(u - k.cx) * z / k.fx, (v - k.cy) * z / k.fy, z], -1)
-
-
 class Tracker:
     """Tracks one object through chunks; ``center`` (3,) mm is the last estimate's (NaN: lost)."""
 
@@ -123,16 +92,11 @@ class Tracker:
         self.masks: np.ndarray | None = None  # the chunk's clean foreground (n, h, w), for confidence
         self.still = np.zeros(0, bool)  # per frame of the chunk: its guess is the last centre (no blob left)
         self.prev: tuple[np.ndarray, np.ndarray] | None = None  # the last chunk's last frame and its keypoints (NaN: lost)
-        self.stride = settings.stride or auto_stride(k, self.cube, background)
-        self.noise = noise
-        self.bg_ds = None if background is None else background[:: self.stride, :: self.stride]
-        # foreground: nearer than the background by fg_mm, or by noise_k sigma where the sensor is noisier
-        # (Kinect v2 floors 1 m away), at most by fg_max_mm (a still mouse widens its pixels' spread)
-        thr = np.float32(settings.fg_mm) if noise is None else np.clip(settings.noise_k * noise, settings.fg_mm, settings.fg_max_mm)
-        self.fg_full = thr
-        typical = float(np.nanmedian(noise[background > 0])) if noise is not None and (background > 0).any() else 2.0
-        self.still_tol = max(3 * typical, 4.0)
-        self.fg_ds = thr if noise is None else thr[:: self.stride, :: self.stride]
+        self.fg = None if background is None else Foreground(
+            k, self.cube, background, noise, settings.stride, settings.fg_mm, settings.noise_k, settings.fg_max_mm,
+            settings.min_area, settings.min_density)
+        self.stride = self.fg.stride if self.fg is not None else 1
+        self.still_tol = self.fg.still_tol if self.fg is not None else 4.0
         self.twists = settings.twists and type(est.model).__name__ == "Para"
 
     # -- detection and association -------------------------------------------------------------
@@ -147,38 +111,6 @@ class Tracker:
     def load_planes(self, state: dict[str, np.ndarray]) -> None:
         for key, ok, row in zip(state["state_plane_keys"], state["state_plane_ok"], state["state_planes"], strict=True):
             self.planes[(int(key[0]), int(key[1]))] = (row[:3].copy(), float(row[3])) if ok else None
-
-    def foreground(self, frames: np.ndarray) -> np.ndarray:
-        """(n, h, w) bool on the strided grid: depth nearer than the background by ``fg_mm``, speckle removed."""
-        s = self.stride
-        d = frames[:, ::s, ::s].astype(np.float32)
-        fg = (d > 0) & ((self.bg_ds == 0) | (self.bg_ds - d > self.fg_ds))  # bg 0: never any depth there
-        # a pixel is foreground where most of its 3x3 neighbourhood is: sensor speckle is single pixels
-        return np.stack([cv2.medianBlur(m.view(np.uint8), 3) for m in fg]).astype(bool)
-
-    def blobs(self, depth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, list[tuple[int, np.ndarray, float]]]:
-        """Labels (h, w) of ``mask``'s blobs, parts less than two strided pixels apart joined (a mouse's
-        head and back, split where the body is within ``fg_mm`` of the floor, are one), and, of those with
-        enough foreground for the object at their own depth (``min_area`` of the cube's image area
-        there), (label, centroid (u, v) ds px, depth mm). Sensor noise (ToF speckle, flying pixels)
-        makes many blobs of a few pixels: none passes; joined, they are sparse (``min_density`` of
-        the joined blob's pixels are foreground), and a sparse blob is not kept either."""
-        s, k = self.stride, self.k
-        n, grown = cv2.connectedComponents(cv2.dilate(mask.view(np.uint8), np.ones((3, 3), np.uint8)), connectivity=8)
-        labels = np.where(mask, grown, 0)
-        area, spread = np.bincount(labels.ravel(), minlength=n), np.bincount(grown.ravel(), minlength=n)
-        keep = []
-        for j in np.flatnonzero((area[1:] >= 2) & (area[1:] >= self.s.min_density * spread[1:])) + 1:
-            v, u = np.nonzero(labels == j)
-            z = depth[v * s, u * s]
-            z = float(np.median(z[z > 0])) if (z > 0).any() else 0.0
-            if z > 0 and area[j] >= self.s.min_area * (k.fx * self.cube / z / s) ** 2:
-                keep.append((int(j), np.array([u.mean(), v.mean()]), z))
-        return labels, keep
-
-    def clean(self, labels: np.ndarray, keep: list[tuple[int, np.ndarray, float]]) -> np.ndarray:
-        """The foreground of the kept blobs only (h, w) bool."""
-        return np.isin(labels, [j for j, _, _ in keep]) if keep else np.zeros(labels.shape, bool)
 
     def blob_guess(self, depth: np.ndarray, labels: np.ndarray, keep: list[tuple[int, np.ndarray, float]],
                    last: np.ndarray) -> np.ndarray | None:
@@ -365,12 +297,12 @@ class Tracker:
         if self.bg is None or self.floor is None:  # a front view: a hand stays put in front of a body, in the background
             self.still = np.zeros(len(frames), bool)
             return [None] * len(frames)
-        masks = self.foreground(frames)
+        masks = self.fg.masks(frames)
         last, out = self.center, []
         self.still = np.zeros(len(frames), bool)
         for i, (d, m) in enumerate(zip(frames, masks, strict=True)):
-            labels, keep = self.blobs(d, m)
-            masks[i] = self.clean(labels, keep)
+            labels, keep = self.fg.blobs(d, m)
+            masks[i] = self.fg.clean(labels, keep)
             g = self.blob_guess(d, labels, keep, last)
             if g is None and np.isfinite(last).all():
                 g, self.still[i] = last, True  # no blob at all: an object that stopped is in the background
