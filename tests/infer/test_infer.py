@@ -137,7 +137,7 @@ def test_traced_graphs_give_the_eager_models_keypoints(runs: Path) -> None:
     torch.manual_seed(3)
     for p in est.model.stages.parameters():  # trained stages may be near zero: make every stage act
         p.data.add_(0.05 * torch.randn_like(p))
-    px = est.cfg.input_px
+    px = est.cfg.model_px  # seq: its fine crop
     for b in (1, 5):
         images, centers = torch.rand(b, 1, px, px) * 2 - 1, torch.tensor([[5.0, -3.0, 650.0]]).repeat(b, 1)
         est.predict_crops(images, centers)  # traces on this input...

@@ -83,7 +83,7 @@ def test_seq_stage_moves_only_its_subtree() -> None:
     torch.manual_seed(0)
     for p in model.stages.parameters():
         torch.nn.init.normal_(p, std=0.3)
-    image = torch.rand(2, 1, cfg.input_px, cfg.input_px) * 2 - 1
+    image = torch.rand(2, 1, cfg.model_px, cfg.model_px) * 2 - 1
     center = torch.tensor([[10.0, -20.0, 600.0], [0.0, 5.0, 700.0]])
     local = model.initial(image)
     t = skel.keypoints.index("middle_pip")
@@ -211,21 +211,23 @@ def test_seq_forward_equals_its_steps_in_order() -> None:
     torch.manual_seed(1)
     for p in model.parameters():
         torch.nn.init.normal_(p, std=0.2)
-    image = torch.rand(2, 1, cfg.input_px, cfg.input_px) * 2 - 1
+    image = torch.rand(2, 1, cfg.model_px, cfg.model_px) * 2 - 1  # seq's fine crop
     center = torch.tensor([[10.0, -20.0, 600.0], [0.0, 5.0, 700.0]])
     with torch.no_grad():
         local = model.initial(image)
         for t in range(skel.num_keypoints):
             local = model.step(image, center, local, t)
         assert torch.allclose(model(image, center), model.keypoints(local), atol=1e-5)
-        assert torch.allclose(model(image, center, upto=0), model.para(image), atol=1e-6)
+        assert torch.allclose(model(image, center, upto=0), model.para(model.para_view(image)), atol=1e-6)
 
 
-def test_seq_never_leaves_validation_worse_than_para(prepared, tmp_path: Path) -> None:
+def test_seq_never_leaves_validation_worse_than_para(tiny_data: Path, tmp_path: Path) -> None:
     from train.seq import train_seq
 
-    cfg = _cfg(Path("d"), tmp_path, "seq", "steps=200", "eval_every=200", "seq.steps=60", "lr=0.01")  # a high lr: stages that overshoot
-    m = train_seq(cfg, progress=False, data=prepared)
+    cfg = _cfg(tiny_data, tmp_path, "seq", "steps=200", "eval_every=200", "seq.steps=60", "lr=0.01")  # a high lr: stages that overshoot
+    skel = skeletons.load("mouse")
+    fine = prepare(tiny_data / "mouse" / "train", skel, cfg), prepare(tiny_data / "mouse" / "val", skel, cfg)  # seq's fine crops
+    m = train_seq(cfg, progress=False, data=fine)
     curve = [m["para_val_mean_mm"], *m["val_mean_mm_after_stage"]]
     assert all(b <= a for a, b in zip(curve, curve[1:], strict=False)), curve
     assert m["val_mean_mm"] <= m["para_val_mean_mm"] + 1e-6
