@@ -79,12 +79,18 @@ class Foreground:
         makes many blobs of a few pixels: none passes; joined, they are sparse (``min_density`` of
         the joined blob's pixels are foreground), and a sparse blob is not kept either."""
         s, k = self.stride, self.k
-        n, grown = cv2.connectedComponents(cv2.dilate(mask.view(np.uint8), np.ones((3, 3), np.uint8)), connectivity=8)
+        n, grown, stats, _ = cv2.connectedComponentsWithStats(cv2.dilate(mask.view(np.uint8), np.ones((3, 3), np.uint8)),
+                                                               connectivity=8)
         labels = np.where(mask, grown, 0)
-        area, spread = np.bincount(labels.ravel(), minlength=n), np.bincount(grown.ravel(), minlength=n)
+        area = np.bincount(labels.ravel(), minlength=n)
+        far = float(depth.max()) or 1.0  # the smallest a blob may be is at the farthest depth: a cheap first cut
+        cand = (area[1:] >= 2) & (area[1:] >= self.min_density * stats[1:, cv2.CC_STAT_AREA])
+        cand &= area[1:] >= self.min_area * (k.fx * self.cube / far / s) ** 2
         keep = []
-        for j in np.flatnonzero((area[1:] >= 2) & (area[1:] >= self.min_density * spread[1:])) + 1:
-            v, u = np.nonzero(labels == j)
+        for j in np.flatnonzero(cand) + 1:
+            x, y, w, h = stats[j, :4]
+            v, u = np.nonzero(labels[y : y + h, x : x + w] == j)
+            v, u = v + y, u + x
             z = depth[v * s, u * s]
             z = float(np.median(z[z > 0])) if (z > 0).any() else 0.0
             if z > 0 and area[j] >= self.min_area * (k.fx * self.cube / z / s) ** 2:

@@ -88,6 +88,7 @@ class Tracker:
         self.gate = est.cfg.gate_mm if est.cfg.gate_mm > 0 else self.cube / 2
         self.center = np.full(3, np.nan)
         self.planes: dict[tuple[int, int], tuple[np.ndarray, float] | None] = {}
+        self.frame_planes: dict[tuple[int, tuple[int, int]], tuple[np.ndarray, float] | None] = {}  # this chunk's
         self.timer = Timer()
         self.masks: np.ndarray | None = None  # the chunk's clean foreground (n, h, w), for confidence
         self.still = np.zeros(0, bool)  # per frame of the chunk: its guess is the last centre (no blob left)
@@ -150,7 +151,12 @@ class Tracker:
         key = (int(u // 32), int(v // 32))
         if key not in self.planes:
             self.planes[key] = floor_plane(self.bg, self.k, c, self.cube)
-        return self.planes[key] if self.planes[key] is not None else floor_plane(depth, self.k, c, self.cube)
+        if self.planes[key] is not None:
+            return self.planes[key]
+        memo = (depth.__array_interface__["data"][0], key)  # the frame's own plane, once per frame and cell
+        if memo not in self.frame_planes:
+            self.frame_planes[memo] = floor_plane(depth, self.k, c, self.cube)
+        return self.frame_planes[memo]
 
     def refine(self, depth: np.ndarray, c: np.ndarray, iters: int = 2) -> np.ndarray:
         """Centre of mass of the object's points in the cube around ``c`` (training's centring:
@@ -270,6 +276,7 @@ class Tracker:
                "center": np.full((n, 3), np.nan, np.float32), "keypoints_raw": np.full((n, t, 3), np.nan, np.float32)}
         if self.twists:
             out["twists"] = np.full((n, t, 6), np.nan, np.float32)
+        self.frame_planes.clear()
         with self.timer("detect"):
             guesses = self._guesses(frames)
         idx = np.array([i for i, g in enumerate(guesses) if g is not None], int)
