@@ -54,6 +54,7 @@ class TrackSettings:
     max_jump: float = 0.5  # cubes: a blob farther than this from frame t-1's estimate is another object
     min_confidence: float = 0.5
     keep_confidence: float = 0.3  # a lone weaker frame inside a track is kept
+    still_gap: int = 3  # frames: a still object is compared with its last found frame up to this far back
     min_run: int = 2  # frames: a shorter run of found frames between lost ones is dropped
     redetect_every: int = 4  # frames: in a run of weak estimates, the estimator's detection on every this-th
     conf_tol: float = 0.25  # cubes: a keypoint is on the object when foreground lies this near its depth
@@ -341,12 +342,15 @@ class Tracker:
 
     def _resolve_still(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
         """In order, a still frame (its guess the last centre) is found when its estimate is confident
-        (the floor band shows the body) or the frame before it was found and the window did not change."""
+        (the floor band shows the body) or its window did not change since the last found frame (at
+        most ``still_gap`` back)."""
         for i in np.flatnonzero(self.still):
-            if i > 0:
-                before, kps = (frames[i - 1], out["keypoints_raw"][i - 1]) if out["found"][i - 1] else (None, None)
+            seen = np.flatnonzero(out["found"][max(i - self.s.still_gap, 0) : i])
+            if len(seen):  # the last found frame a few frames back: a lone weak frame does not end a still track
+                j = max(i - self.s.still_gap, 0) + seen[-1]
+                before, kps = frames[j], out["keypoints_raw"][j]
             else:
-                before, kps = self.prev or (None, None)
+                before, kps = (self.prev or (None, None)) if i < self.s.still_gap else (None, None)
             lost = before is None or not np.isfinite(kps).all()
             conf = max(out["confidence"][i], 0.0 if lost else self.unchanged(frames[i], before, kps))
             keep = conf >= self.s.min_confidence
