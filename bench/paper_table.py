@@ -105,13 +105,17 @@ def plan(obj: str, preset: str, size: str, data: Path, runs: Path, results: Path
     return steps
 
 
+def seed_folders(root: Path) -> list[tuple[int, Path]]:
+    """(seed, folder) of every seed under a runs or results root (:func:`seed_dirs`' layout)."""
+    return [(0, root)] + [(int(f.name.split("-")[1]), f) for f in sorted(root.glob("seed-*"))]
+
+
 def seed_errors(obj: str, results: Path) -> dict[int, dict[str, np.ndarray]]:
     """Per seed evaluated so far: each method's per-frame test errors (infer.evaluate's errors.npz)."""
     out = {}
-    for folder in [results, *sorted(results.glob("seed-*"))]:
+    for seed, folder in seed_folders(results):
         path = folder / obj / ERRORS
         if path.is_file():
-            seed = 0 if folder == results else int(folder.name.split("-")[1])
             with np.load(path) as z:
                 out[seed] = {k: z[k] for k in z.files}
     return out
@@ -226,13 +230,13 @@ def twists_section(all_res: dict[str, dict[str, Any]]) -> list[str]:
 def rollin_ablation(obj: str, runs: Path, preset: str) -> dict[int, dict[str, float]]:
     """Per seed with a seq run: para's validation error and each roll-in's, from seq's metrics.json."""
     out = {}
-    for seed_runs in [runs, *sorted(runs.glob("seed-*"))]:
-        path = seed_runs / obj / f"seq-{preset}" / "metrics.json"
+    for seed, folder in seed_folders(runs):
+        path = folder / obj / f"seq-{preset}" / "metrics.json"
         if path.is_file():
             m = json.loads(path.read_text())
             vals = m.get("rollin_ablation", {}).get("val_mean_mm", {})
             if vals:
-                out[0 if seed_runs == runs else int(seed_runs.name.split("-")[1])] = {"para": m["para_val_mean_mm"], **vals}
+                out[seed] = {"para": m["para_val_mean_mm"], **vals}
     return out
 
 

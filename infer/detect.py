@@ -14,7 +14,7 @@ Front view (hand): the largest blob of the nearest depth layer that is not a who
 """
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -518,22 +518,29 @@ def build_background(frames: np.ndarray | Iterable[np.ndarray], rows: int = 64, 
     Exact (numpy's median of the non-zero values), sorted ``rows`` image rows at a time.
     ``quantile`` above 0.5: the farther surface wins wherever the object was away for more than
     1 - quantile of the frames (a mouse that sits still for most of a short clip)."""
-    if not 0 <= quantile <= 1:
-        raise ValueError(f"build_background: quantile={quantile}: expected a fraction in [0, 1]")
+    return depth_quantiles(frames, (quantile,), rows)[0]
+
+
+def depth_quantiles(frames: np.ndarray | Iterable[np.ndarray], quantiles: Sequence[float], rows: int = 64) -> list[np.ndarray]:
+    """Per-pixel quantiles (each (H, W) float32 mm) of the non-zero depths of frames (N, H, W), as
+    numpy's linear interpolation between order statistics; one sort for all of them."""
+    for q in quantiles:
+        if not 0 <= q <= 1:
+            raise ValueError(f"build_background: quantile={q}: expected a fraction in [0, 1]")
     stack = np.asarray(frames if isinstance(frames, np.ndarray) else np.stack(list(frames)))
     if stack.ndim != 3 or len(stack) == 0:
         raise ValueError(f"build_background: expected frames (N, H, W) with N >= 1, got shape {stack.shape}")
     if not (np.issubdtype(stack.dtype, np.integer) or np.issubdtype(stack.dtype, np.floating)):
         raise ValueError(f"build_background: expected depth in mm (uint16 or float), got dtype {stack.dtype}")
     n, h, w = stack.shape
-    out = np.zeros((h, w), np.float32)
+    out = [np.zeros((h, w), np.float32) for _ in quantiles]
     for r in range(0, h, rows):
         block = np.sort(np.where(np.isfinite(stack[:, r : r + rows]), stack[:, r : r + rows], 0), axis=0)
         valid = (block > 0).sum(0)
         first = n - valid  # holes (0) sort first
-        pos = quantile * np.maximum(valid - 1, 0)  # numpy's linear interpolation between order statistics
-        lo = np.take_along_axis(block, np.minimum(first + np.floor(pos).astype(int), n - 1)[None], 0)[0].astype(np.float64)
-        hi = np.take_along_axis(block, np.minimum(first + np.ceil(pos).astype(int), n - 1)[None], 0)[0].astype(np.float64)
-        frac = pos - np.floor(pos)
-        out[r : r + rows] = np.where(valid > 0, lo + frac * (hi - lo), 0)
+        for q, o in zip(quantiles, out, strict=True):
+            pos = q * np.maximum(valid - 1, 0)
+            lo = np.take_along_axis(block, np.minimum(first + np.floor(pos).astype(int), n - 1)[None], 0)[0].astype(np.float64)
+            hi = np.take_along_axis(block, np.minimum(first + np.ceil(pos).astype(int), n - 1)[None], 0)[0].astype(np.float64)
+            o[r : r + rows] = np.where(valid > 0, lo + (pos - np.floor(pos)) * (hi - lo), 0)
     return out

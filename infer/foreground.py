@@ -11,7 +11,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from infer.detect import build_background as detect_background
+from infer.detect import depth_quantiles
 from infer.readers import Recording
 from synth.camera import Intrinsics
 
@@ -29,10 +29,8 @@ def build_background(rec: Recording, n: int = 32, quantile: float = 0.8) -> tupl
 
 def background_and_noise(stack: np.ndarray, quantile: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
     """(depth, noise) of frames (N, H, W), as :func:`build_background`."""
-    q25, q75 = (detect_background(stack, quantile=q) for q in (0.25, 0.75))
-    bg = np.asarray(detect_background(stack, quantile=quantile), np.float32)
-    noise = ((q75 - q25) / 1.349).astype(np.float32)
-    return bg, noise
+    bg, q25, q75 = depth_quantiles(stack, (quantile, 0.25, 0.75))
+    return bg, ((q75 - q25) / 1.349).astype(np.float32)
 
 
 def auto_stride(k: Intrinsics, cube: float, background: np.ndarray | None) -> int:

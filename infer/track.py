@@ -80,7 +80,7 @@ class Timer:
 
 
 class Tracker:
-    """Tracks one object through chunks; ``center`` (3,) mm is the last estimate's (NaN: lost)."""
+    """Tracks one object through chunks; ``center`` (3,) mm is the last found estimate's (NaN: never found)."""
 
     def __init__(self, est: PoseEstimator, k: Intrinsics, background: np.ndarray | None, settings: TrackSettings = TrackSettings(),
                  noise: np.ndarray | None = None):
@@ -115,12 +115,13 @@ class Tracker:
             self.planes[(int(key[0]), int(key[1]))] = (row[:3].copy(), float(row[3])) if ok else None
 
     def blob_guess(self, depth: np.ndarray, labels: np.ndarray, keep: list[tuple[int, np.ndarray, float]],
-                   last: np.ndarray) -> np.ndarray | None:
-        """Centre of mass (3,) mm of the blob nearest ``last`` (within ``max_jump`` cubes), else of the
-        largest (a top view) or the nearest to the camera (a front view), or None."""
-        self.jumped = False
+                   last: np.ndarray) -> tuple[np.ndarray | None, bool]:
+        """(centre of mass (3,) mm or None, jumped): of the blob nearest ``last`` (within ``max_jump``
+        cubes), else of the largest (a top view) or the nearest to the camera (a front view); ``jumped``
+        when a ``last`` was given and no blob lay within reach of it."""
+        jumped = False
         if not keep:
-            return None
+            return None, jumped
         s = self.stride
         if self.floor is None:  # a front view: the object is the nearest thing (training's depth gate)
             j = min(keep, key=lambda b: b[2])[0]
@@ -132,13 +133,13 @@ class Tracker:
             jump = self.s.max_jump * self.k.fx * self.cube / last[2] / s  # ds px at the last estimate's depth
             dist = {i: float(np.hypot(*(c - uv))) for i, c, _ in keep}
             near = min(dist, key=dist.get)
-            self.jumped = dist[near] > jump
-            if not self.jumped:
+            jumped = dist[near] > jump
+            if not jumped:
                 j = near
         v, u = np.nonzero(labels == j)
         z = depth[v * s, u * s].astype(np.float64)
         ok = z > 0
-        return back_project(self.k, u[ok] * s, v[ok] * s, z[ok]).mean(0)
+        return back_project(self.k, u[ok] * s, v[ok] * s, z[ok]).mean(0), jumped
 
     # -- centring and crops --------------------------------------------------------------------
     def plane(self, depth: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, float] | None:
@@ -311,11 +312,11 @@ class Tracker:
         for i, (d, m) in enumerate(zip(frames, masks, strict=True)):
             labels, keep = self.fg.blobs(d, m)
             masks[i] = self.fg.clean(labels, keep)
-            g = self.blob_guess(d, labels, keep, last)
+            g, jumped = self.blob_guess(d, labels, keep, last)
             if g is None and np.isfinite(last).all():
                 g, self.still[i] = last, True  # no blob at all: an object that stopped is in the background
             out.append(g)
-            if g is not None and not (self.jumped and np.isfinite(last).all()):
+            if g is not None and not jumped:
                 last = g  # a blob far from the last centre may be clutter: keep looking where the object was
         self.masks = masks
         return out
@@ -393,12 +394,11 @@ class Tracker:
         for i, r in zip(weak, res, strict=True):
             if not r.found:
                 continue
-            masks = None if self.masks is None or self.floor is None else self.masks[i : i + 1]
+            masks = None if self.masks is None else self.masks[i : i + 1]
             conf = float(self.confidence(frames[i : i + 1], r.keypoints[None], masks, r.center[None])[0])
             if conf >= self.s.min_confidence and conf > out["confidence"][i]:
                 out["found"][i], out["source"][i], out["confidence"][i] = True, DETECTED, conf
                 out["keypoints_raw"][i], out["center"][i] = r.keypoints, r.center
-
 
     def _bridge(self, out: dict[str, np.ndarray]) -> None:
         """A single weak frame (confidence >= ``keep_confidence``) between two found ones is found: a
