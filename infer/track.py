@@ -414,7 +414,7 @@ class Tracker:
         tracker's minimum hits): a body stays in view for more than a frame, speckle and flying pixels
         do not. A run touching the chunk's end is kept; one at its start counts the last chunk's frame."""
         f, n = out["found"], len(out["found"])
-        prev = np.isfinite(self.center).all()
+        prev = self.prev is not None and np.isfinite(self.prev[1]).all()  # the last chunk ended on a found frame
         i = 0
         while i < n:
             if not f[i]:
