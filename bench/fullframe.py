@@ -30,6 +30,11 @@ MAZES = ("plus_maze", "y_maze")
 MOUSE_TRAIN_KINDS = ("open_square", "open_round", "home_cage", "operant")  # mazes held out of training
 BEGIN, END = "<!-- fullframe:begin -->", "<!-- fullframe:end -->"
 FAST = ["seq.ablation=false"]  # the roll-in ablation belongs to the paper table, not here
+# full frames for the learned detector and its verifier: frames (train, val) and the synth seed
+DETECT_FRAMES = {"mouse": (2000, 300, 11), "fish": (1500, 200, 21), "hand": (1500, 200, 21)}
+# single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
+DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
+DETECTION_LABELS = {"geometric": "geometric", "verified": "proposals + verifier"}
 
 
 def plan(obj: str, size: str, data: Path, runs: Path, workers: int, seq_steps: int, para_steps: int | None = None) -> list[Step]:
@@ -46,6 +51,21 @@ def plan(obj: str, size: str, data: Path, runs: Path, workers: int, seq_steps: i
     steps += [Step(f"{obj}: train {m}", ["-m", "train", "--object", obj, "--method", m, "--preset", "fast", "--quiet", *where,
                                          *FAST, *([f"seq.steps={seq_steps}"] if m == "seq" else []),
                                          *([f"steps={para_steps}"] if para_steps else [])]) for m in ("para", "seq")]
+    return steps + detection_steps(obj, data, runs, workers, kinds)
+
+
+def detection_steps(obj: str, data: Path, runs: Path, workers: int, kinds: list[str]) -> list[Step]:
+    """Full frames for detection (20% without the object, 10% partly out of view), the learned centre
+    detector trained on them, then the verifier of its proposals for the object's para run."""
+    n_train, n_val, seed = DETECT_FRAMES[obj]
+    steps = [Step(f"{obj}: synth {split}", ["-m", "synth", "--object", obj, "--split", split, "--n", str(n), "--out", str(data / obj / split),
+                                            "--workers", str(workers), "--quiet", "--seed", str(seed + i), "full_frame=true",
+                                            "frames.absent=0.2", "frames.partial=0.1", "shard_size=50", *kinds])
+             for i, (split, n) in enumerate((("detect_train", n_train), ("detect_val", n_val)))]
+    steps.append(Step(f"{obj}: train detector", ["-m", "train.detector", "--object", obj, "--data", str(data), "--runs", str(runs),
+                                                 "--steps", "6000", "--quiet"]))
+    steps.append(Step(f"{obj}: train verifier", ["-m", "train.verifier", "--run", str(runs / obj / "para-fast"), "--detector",
+                                                 str(runs / obj / "detector-fast"), "--data", str(data), "--steps", "2000", "--quiet"]))
     return steps
 
 
@@ -65,12 +85,18 @@ def crop_error(run: Path, test_dir: Path) -> dict[str, Any]:
 
 
 def full_frame_figures(run: Path, folder: Path, keypoints: list[int], modes: tuple[str, ...]) -> dict[str, Any]:
-    """infer.fullframe_eval's figures without the per-frame records (kept in a side file)."""
+    """Per detection (:data:`DETECTIONS`) infer.fullframe_eval's figures without the per-frame records."""
     from infer.estimator import PoseEstimator
     from infer.fullframe_eval import evaluate_full_frames
 
-    res = evaluate_full_frames(PoseEstimator.load(run), folder, modes=modes, keypoints=keypoints)
-    return {m: {k: v for k, v in res[m].items() if k != "per_frame"} for m in modes} | {"frames": res["frames"]}
+    out: dict[str, Any] = {}
+    for name, (detector, verifier) in DETECTIONS.items():
+        est = PoseEstimator.load(run, detector=detector, verifier=verifier)
+        if name != "geometric" and est.verifier is None:
+            continue  # no verifier run beside the pose run
+        res = evaluate_full_frames(est, folder, modes=modes, keypoints=keypoints)
+        out[name] = {m: {k: v for k, v in res[m].items() if k != "per_frame"} for m in modes} | {"frames": res["frames"]}
+    return out
 
 
 def sequences(split_dir: Path) -> list[dict[str, np.ndarray]]:
@@ -195,17 +221,19 @@ def _ff_cells(ff: dict[str, Any], crop_mm: float) -> str:
 def full_frame_table(all_res: dict[str, dict[str, Any]], key: str) -> list[str]:
     """One row per object, method and background: found rate, false positives, mean over found frames
     beside the crop mean, their ratio (target <= 1.15 for seq) and the pipeline's FPS at batch 1."""
-    lines = ["| object | method | crop mean (mm) | background | found (of frames with the object) | reported in empty frames | "
-             "mean over found (mm) | / crop mean | pipeline FPS b=1 |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| object | method | crop mean (mm) | detection | background | found (of frames with the object) | "
+             "reported in empty frames | mean over found (mm) | / crop mean | pipeline FPS b=1 |", "|---|---|---|---|---|---|---|---|---|---|"]
     for obj, res in all_res.items():
         for method in ("para", "seq"):
             entry = res.get(method, {})
             if key not in entry:
                 continue
             crop = entry["crop"]["mean_mm"]
-            for mode, label in (("none", "none"), ("sequence", "the recording's median")):
-                if mode in entry[key]:
-                    lines.append(f"| {obj} | {method} | {crop:.2f} | {label} | {_ff_cells(entry[key][mode], crop)} |")
+            for det, figures in entry[key].items():
+                for mode, label in (("none", "none"), ("sequence", "the recording's median")):
+                    if mode in figures:
+                        lines.append(f"| {obj} | {method} | {crop:.2f} | {DETECTION_LABELS[det]} | {label} | "
+                                     f"{_ff_cells(figures[mode], crop)} |")
     return lines
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from torch.nn import functional as F
 
 from infer.detect import DEPTH_RANGE_MM, Detection, Target, floor_margin
 from synth.camera import Intrinsics
@@ -25,6 +26,7 @@ from train.detector import OUT_STRIDE, CentreNet, DetectorConfig, GridMap, decod
 
 WINDOW_CELLS = 0.5  # the depth at a peak: over frame pixels within this many grid cells of it
 NEAR_QUANTILE = 25  # ... this percentile of their depths (the body, not the floor beside it)
+PEAK_CELLS = 2  # heatmap peaks (proposals) are local maxima over this many output cells around them
 MAX_GRAPHS = 8  # grid shapes (one per camera) kept traced and frozen; others run eagerly
 
 
@@ -99,14 +101,46 @@ class CentreDetector:
         out[: small.shape[0], : small.shape[1]] = small
         return torch.from_numpy(out)
 
+    def scored(self, depth_mm: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> tuple[torch.Tensor, GridMap] | str:
+        """The network output (3, H', W') with the heatmap's logits pushed to -30 where nothing moved
+        (with a ``background``), and the grid map; or why there is nothing to look at."""
+        out, gm = self.heatmap(depth_mm, k)
+        if background is None:
+            return out, gm
+        fg = self.moving(depth_mm, background, k, gm, tuple(out.shape[1:]))
+        if not fg.any():
+            return "nothing nearer than the background (by more than the noise)"
+        return torch.cat([torch.where(fg > 0, out[:1], torch.full_like(out[:1], -30.0)), out[1:]]), gm
+
+    def peaks(self, depth_mm: np.ndarray, k: Intrinsics, background: np.ndarray | None = None, top: int = 5,
+              min_score: float = 0.02) -> list[tuple[float, np.ndarray]]:
+        """Up to ``top`` local maxima of the heatmap (within :data:`PEAK_CELLS` output cells), the
+        strongest first, as (score, 3D centre (3,) mm); scores below ``min_score`` left out."""
+        got = self.scored(depth_mm, k, background)
+        if isinstance(got, str):
+            return []
+        out, gm = got
+        heat = torch.sigmoid(out[0, : -(-gm.h // OUT_STRIDE), : -(-gm.w // OUT_STRIDE)])
+        r = PEAK_CELLS
+        is_peak = (heat == F.max_pool2d(heat[None, None], 2 * r + 1, 1, r)[0, 0]) & (heat >= min_score)
+        cells = torch.nonzero(is_peak)
+        scores = heat[is_peak]
+        found = []
+        for o in torch.argsort(scores, descending=True)[:top].tolist():
+            i, j = cells[o].tolist()
+            dx, dy = (float(v) for v in out[1:3, i, j].clamp(-0.5, 0.5))
+            uv = gm.to_frame((np.array([j + dx, i + dy]) + 0.5) * OUT_STRIDE - 0.5)
+            c = centre_from_peak(depth_mm, k, uv, WINDOW_CELLS * max(gm.sx, gm.sy), self.target.reach.depth)
+            if c is not None:
+                found.append((float(scores[o]), c))
+        return found
+
     def detect(self, depth_mm: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
         """The object's centre in a full frame (H, W) mm, or not found with a reason."""
-        out, gm = self.heatmap(depth_mm, k)
-        if background is not None:
-            fg = self.moving(depth_mm, background, k, gm, tuple(out.shape[1:]))
-            if not fg.any():
-                return Detection(None, "nothing nearer than the background (by more than the noise)")
-            out = torch.cat([torch.where(fg > 0, out[:1], torch.full_like(out[:1], -30.0)), out[1:]])
+        got = self.scored(depth_mm, k, background)
+        if isinstance(got, str):
+            return Detection(None, got)
+        out, gm = got
         score, xy = decode(out, gm.h, gm.w)
         if score < self.cfg.threshold:
             return Detection(None, f"presence {score:.2f} below the detector's threshold {self.cfg.threshold:.2f}: no object", score=score)

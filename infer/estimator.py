@@ -20,6 +20,7 @@ import torch
 from infer.centre_detector import CentreDetector
 from infer.confidence import confidence
 from infer.detect import Detection, Grid, Plane, Target, detect, floor_plane, make_grid
+from infer.verify import Proposal, Verifier, distinct, proposals
 from synth.camera import Intrinsics
 from train.data import floor_of
 from train.preprocess import denormalize_joints, object_crop, refine_center
@@ -32,21 +33,32 @@ MAX_GRAPHS = 8  # traced input shapes kept per estimator; other shapes run eager
 # fish 3.28 -> 3.24, mouse 10.69 -> 10.89.
 RECENTRE = 1
 DETECTOR_RUN = "detector-fast"  # a learned centre detector's run folder, beside the pose run (runs/<object>/)
+VERIFIER_RUN = "verifier-fast"  # a detection verifier's run folder, beside the pose run
+DISTINCT = 0.2  # refined proposals nearer than this (cubes) to an earlier one are the same candidate
+
+
+def find_run(run: Path, choice: str | Path | None, beside: str, what: str, trainer: str) -> Path | None:
+    """A learned helper run to use: ``choice`` itself (a run folder), None or "geometric" for none,
+    "auto" for the folder ``beside`` next to the pose run when it exists (else none)."""
+    if choice is None or choice == "geometric":
+        return None
+    if choice == "auto":
+        path = Path(run).parent / beside
+        return path if (path / "config.json").is_file() else None
+    if not (Path(choice) / "config.json").is_file():
+        raise ValueError(f"{what} {choice}: not a {what} run folder (no config.json); expected None, "
+                         f"'geometric', 'auto' or a folder written by python -m {trainer}")
+    return Path(choice)
 
 
 def find_detector(run: Path, detector: str | Path | None) -> Path | None:
-    """The learned detector run to use: ``detector`` itself (a run folder), None or "geometric" for
-    the geometric detector (:mod:`infer.detect`), "auto" for :data:`DETECTOR_RUN` beside the pose run
-    when it exists (else geometric)."""
-    if detector is None or detector == "geometric":
-        return None
-    if detector == "auto":
-        beside = Path(run).parent / DETECTOR_RUN
-        return beside if (beside / "config.json").is_file() else None
-    if not (Path(detector) / "config.json").is_file():
-        raise ValueError(f"detector {detector}: not a detector run folder (no config.json); expected None, "
-                         f"'geometric', 'auto' or a folder written by python -m train.detector")
-    return Path(detector)
+    """The learned centre detector (:data:`DETECTOR_RUN` for "auto"), or None: geometric (:mod:`infer.detect`)."""
+    return find_run(run, detector, DETECTOR_RUN, "detector", "train.detector")
+
+
+def find_verifier(run: Path, verifier: str | Path | None) -> Path | None:
+    """The detection verifier (:data:`VERIFIER_RUN` for "auto"), or None: the detector's own choice."""
+    return find_run(run, verifier, VERIFIER_RUN, "verifier", "train.verifier")
 
 
 @dataclass(frozen=True)
@@ -129,21 +141,25 @@ class PoseEstimator:
     """Load a run (para, seq with its para, or any other method) and estimate poses."""
 
     def __init__(self, run: Path, cfg, skel, model: torch.nn.Module, cube_mm: float, recentre: int = RECENTRE,
-                 detector: Path | None = None):
+                 detector: Path | None = None, verifier: Path | None = None):
         self.run, self.cfg, self.skel, self.model, self.cube_mm = run, cfg, skel, model.eval(), cube_mm
         self.floor, self.recentre = floor_of(cfg), recentre
         self.target = Target.of(skel, cube_mm, cfg.gate_mm)
         self.centre = None if detector is None else CentreDetector.load(detector, self.target)
+        self.verifier = None if verifier is None else Verifier.load(verifier, self.target)
         self.graphs: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
         self._background: tuple[weakref.ref, Intrinsics, Grid, Plane | None] | None = None
 
     @classmethod
-    def load(cls, run_dir: str | Path, recentre: int = RECENTRE, detector: str | Path | None = "geometric") -> PoseEstimator:
+    def load(cls, run_dir: str | Path, recentre: int = RECENTRE, detector: str | Path | None = "auto",
+             verifier: str | Path | None = "auto") -> PoseEstimator:
         """``recentre``: passes that re-centre the cube on the estimate (see :meth:`estimate_batch`);
-        ``detector``: which finds the object (:func:`find_detector`: "geometric", "auto" or a
-        learned detector's run folder)."""
-        cfg, skel, model, cube = load_model(Path(run_dir))
-        return cls(Path(run_dir), cfg, skel, model, cube, recentre, find_detector(Path(run_dir), detector))
+        ``detector``: which proposes the object (:func:`find_detector`: "geometric", "auto" or a
+        learned detector's run folder); ``verifier``: which judges the proposals
+        (:func:`find_verifier`: None, "auto" or a verifier's run folder)."""
+        run = Path(run_dir)
+        cfg, skel, model, cube = load_model(run)
+        return cls(run, cfg, skel, model, cube, recentre, find_detector(run, detector), find_verifier(run, verifier))
 
     @torch.no_grad()
     def predict_crops(self, images: torch.Tensor, centers: torch.Tensor) -> np.ndarray:
@@ -182,20 +198,39 @@ class PoseEstimator:
         return g, plane
 
     def detect(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
-        """Detection on a checked frame (float32 mm), with the background's grid and plane if any
-        (the learned detector's, :mod:`infer.centre_detector`, when the estimator has one)."""
+        """Detection on a checked frame (float32 mm), with the background if any: with a verifier,
+        its choice among the proposals (:mod:`infer.verify`); else the learned detector's
+        (:mod:`infer.centre_detector`) when the estimator has one; else the geometric one's."""
+        if self.verifier is not None:
+            props = proposals(d, k, self.centre, self.geometric(d, k, background), background, self.verifier.cfg.top)
+            return self.verifier.choose(d, k, self.refined(d, k, props))
         if self.centre is not None:
             return self.centre.detect(d, k, background)
+        return self.geometric(d, k, background)
+
+    def geometric(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
+        """The geometric detector (:mod:`infer.detect`) on a checked frame, with the background's
+        grid and floor plane made once per background array."""
         if background is None:
             return detect(d, k, self.target)
         g, plane = self.background_model(background, k, d.shape)
         return detect(d, k, self.target, g, plane)
 
+    def refine(self, d: np.ndarray, k: Intrinsics, guess: np.ndarray, iters: int = 1) -> np.ndarray | None:
+        """The centre of the object's points in the cube at ``guess`` (3,) mm, as training's crops
+        are centred; None when the cube holds no object points."""
+        return refine_center(d, k, guess, self.cube_mm, self.cfg.gate_mm, self.floor, iters, fit=training_plane)
+
+    def refined(self, d: np.ndarray, k: Intrinsics, props: list[Proposal]) -> list[tuple[np.ndarray, Proposal]]:
+        """Proposals refined (:meth:`refine`), the empty and the near-duplicate ones left out."""
+        out = [(c, p) for p in props if (c := self.refine(d, k, p.center)) is not None]
+        return distinct(out, DISTINCT * self.cube_mm)
+
     def crop_at(self, d: np.ndarray, k: Intrinsics, guess: np.ndarray, plane: Plane | None = None,
                 iters: int = 2) -> tuple[np.ndarray, np.ndarray]:
         """(network input, centre) of the cube at ``guess`` (3,) mm refined as training's crops are
         (the same pixels); ``plane`` and fewer ``iters``: a faster first pass, the floor fitted once."""
-        refined = refine_center(d, k, guess, self.cube_mm, self.cfg.gate_mm, self.floor, iters, fit=training_plane)
+        refined = self.refine(d, k, guess, iters)
         c = guess if refined is None else refined
         return object_crop(d, k, c, self.cube_mm, self.cfg.model_px, self.floor, fit=training_plane, plane=plane), c
 
@@ -255,6 +290,10 @@ class PoseEstimator:
             kps, first = self.predict_batch(crops), kps
         for j, i in enumerate(found):
             plane = prepared[i][2].plane
-            conf = confidence(*frames[i], kps[j], None if first is None else first[j], self.skel.parents, self.target, plane)
-            out[i] = Estimate(kps[j].astype(np.float32), crops[j][1], confidence=conf.value)
+            if self.verifier is not None:  # how likely the cube holds the object: the detection's, or at the crop
+                det = prepared[i][2]
+                value = det.score if ats[i] is None else float(self.verifier.probabilities(*frames[i], [crops[j][1]])[0])
+            else:
+                value = confidence(*frames[i], kps[j], None if first is None else first[j], self.skel.parents, self.target, plane).value
+            out[i] = Estimate(kps[j].astype(np.float32), crops[j][1], confidence=value)
         return out

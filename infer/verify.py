@@ -1,0 +1,113 @@
+"""Propose and verify: single-frame detection that a wall top, a tank rim or an empty arena cannot fool.
+
+Proposals are the centre detector's strongest heatmap peaks (:mod:`infer.centre_detector`) and the
+geometric detector's blob (:mod:`infer.detect`); the estimator refines each as it refines its crops
+and drops near-duplicates; the verifier (:mod:`train.verifier`) scores the cube at each, and the
+likeliest is the object when it clears the run's threshold. Otherwise "not found", with the
+likeliest score in the reason. The score is the estimate's presence probability.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from infer.centre_detector import CentreDetector
+from infer.detect import Detection, Plane, Target
+from synth.camera import Intrinsics
+from train.verifier import CropNet, VerifierConfig, load_verifier, verifier_input
+
+MAX_GRAPHS = 12  # batch sizes (proposals per frame) kept traced
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """A candidate centre (3,) mm, where it came from ("heatmap", "geometric", or both joined by
+    "+"), that source's score, and the floor plane the geometric detector fitted (or None)."""
+
+    center: np.ndarray
+    source: str
+    score: float
+    plane: Plane | None = None
+
+    @property
+    def agreed(self) -> bool:
+        """Both detectors proposed it."""
+        return "+" in self.source
+
+
+def proposals(depth_mm: np.ndarray, k: Intrinsics, centre: CentreDetector | None, geometric: Detection | None,
+              background: np.ndarray | None = None, top: int = 5) -> list[Proposal]:
+    """The heatmap's ``top`` peaks (masked by the ``background`` when given), then the geometric
+    detection when it found something."""
+    out = [] if centre is None else [Proposal(c, "heatmap", s) for s, c in centre.peaks(depth_mm, k, background, top)]
+    if geometric is not None and geometric.found:
+        out.append(Proposal(np.asarray(geometric.center, np.float64), "geometric", geometric.score, geometric.plane))
+    return out
+
+
+def distinct(centres: list[tuple[np.ndarray, Proposal]], radius_mm: float) -> list[tuple[np.ndarray, Proposal]]:
+    """Refined centres with the later of any two within ``radius_mm`` merged into the earlier: its
+    centre kept, the sources joined when they differ (both detectors agree), the plane kept if any."""
+    kept: list[tuple[np.ndarray, Proposal]] = []
+    for c, p in centres:
+        near = next((j for j, (q, _) in enumerate(kept) if np.linalg.norm(c - q) <= radius_mm), None)
+        if near is None:
+            kept.append((c, p))
+            continue
+        q, first = kept[near]
+        if p.source not in first.source.split("+"):
+            kept[near] = (q, replace(first, source=f"{first.source}+{p.source}", plane=first.plane or p.plane))
+    return kept
+
+
+@dataclass
+class Verifier:
+    """A trained verifier run (:mod:`train.verifier`)."""
+
+    cfg: VerifierConfig
+    model: CropNet
+    run: Path | None = None
+    _graphs: dict[int, torch.jit.ScriptModule] = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def load(cls, run: str | Path, target: Target) -> Verifier:
+        cfg, model = load_verifier(run)
+        if abs(cfg.cube_mm - target.cube_mm) > 1e-6:
+            raise ValueError(f"verifier {run}: trained for a {cfg.cube_mm:g} mm cube, the pose run uses {target.cube_mm:g} mm")
+        return cls(cfg, model, Path(run))
+
+    @torch.no_grad()
+    def probabilities(self, depth_mm: np.ndarray, k: Intrinsics, centres: list[np.ndarray]) -> np.ndarray:
+        """The probability (N,) that the cube at each centre (3,) mm holds the object."""
+        if not centres:
+            return np.zeros(0)
+        x = torch.from_numpy(np.stack([verifier_input(depth_mm, k, c, self.cfg) for c in centres]))
+        return torch.sigmoid(self.graph(x)(x)).double().numpy()
+
+    def graph(self, x: torch.Tensor) -> torch.nn.Module:
+        """The network traced and frozen for this batch size (up to :data:`MAX_GRAPHS` of them): the
+        same ops, without Python between them."""
+        n = len(x)
+        if n not in self._graphs and len(self._graphs) < MAX_GRAPHS:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                self._graphs[n] = torch.jit.optimize_for_inference(torch.jit.trace(self.model, (x,)))
+        return self._graphs.get(n, self.model)
+
+    def choose(self, depth_mm: np.ndarray, k: Intrinsics, refined: list[tuple[np.ndarray, Proposal]]) -> Detection:
+        """The likeliest refined proposal as the detection, or not found with the reason."""
+        if not refined:
+            return Detection(None, "no candidate: neither the heatmap nor the geometric detector proposed one")
+        p = self.probabilities(depth_mm, k, [c for c, _ in refined])
+        best = int(np.argmax(p))
+        c, prop = refined[best]
+        thr = self.cfg.threshold_agreed if prop.agreed else self.cfg.threshold
+        if p[best] < thr:
+            return Detection(None, f"{len(refined)} candidates, the likeliest ({prop.source}) {p[best]:.2f} below the "
+                                   f"verifier's threshold {thr:.2f}: no object", score=float(p[best]))
+        return Detection(c, plane=prop.plane, score=float(p[best]))

@@ -1,0 +1,145 @@
+"""Propose and verify (train/verifier.py, infer/verify.py): labels and the threshold against
+hand-computed cases, and a verifier trained briefly on drawn scenes (the centre detector test's
+floor, wall tops and body) choosing the body over the wall top it is also offered, and saying
+"no object" in empty scenes it did not see."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from infer.detect import Target
+from infer.estimator import VERIFIER_RUN, find_verifier
+from infer.verify import Proposal, Verifier, distinct
+from synth.camera import Intrinsics
+from tests.infer.test_centre_detector import CUBE, REACH, SMALL, scene
+from train.verifier import (
+    CropNet,
+    Examples,
+    VerifierConfig,
+    choose_thresholds,
+    fit,
+    frame_best,
+    frame_cost,
+    label_of,
+    probabilities,
+    verifier_input,
+)
+
+CFG = VerifierConfig(cube_mm=CUBE, px=24, width=8, steps=250, batch=32, lr=5e-3)
+
+
+def test_labels_are_by_distance_to_the_true_centroid_in_cubes():
+    truth = np.array([0.0, 0.0, 700.0])
+    assert label_of(truth + [0.19 * CUBE, 0, 0], truth, CFG) == 1.0
+    assert label_of(truth + [0, 0.3 * CUBE, 0], truth, CFG) is None  # between pos_frac and neg_frac: left out
+    assert label_of(truth + [0, 0, 0.41 * CUBE], truth, CFG) == 0.0
+    assert label_of(truth, None, CFG) == 0.0  # no object: every proposal is wrong
+
+
+def test_thresholds_weigh_a_wrong_report_five_times_a_miss_and_trust_agreement_more():
+    best = np.array([0.9, 0.8, 0.7, 0.6, 0.3, 0.65, 0.4, 0.35])
+    agreed = np.array([False, False, False, False, False, False, True, False])
+    right = np.array([True, True, True, False, False, False, True, False])
+    present = np.array([True, True, True, True, True, False, True, False])
+    t, ta = choose_thresholds(best, agreed, right, present)
+    # alone: above 0.65 and up to 0.7 reports the three right frames and nothing wrong; agreed: the
+    # one agreed frame (0.4, right) is reported at any threshold up to 0.4
+    assert 0.65 < t <= 0.7 and ta <= 0.4, (t, ta)
+    assert frame_cost(best, agreed, right, present, t, ta) == 2.0  # frames 3 and 4 missed, nothing wrong
+    assert frame_cost(best, agreed, right, present, 0.5, 0.5) == 3 + 5 * 2  # 0.6 and 0.65 reported wrongly
+    ex = Examples(np.zeros((3, 2, 1, 1)), np.array([0, 1, 0.0]), np.array([0, 0, 1]), np.array([False, True, False]), np.ones(3, bool))
+    best_p, agreed_p, right_p = frame_best(np.array([0.2, 0.9, 0.4]), ex)
+    np.testing.assert_allclose(best_p, [0.9, 0.4, 0.0])
+    assert right_p.tolist() == [True, False, False] and agreed_p.tolist() == [True, False, False]
+
+
+def test_near_duplicate_proposals_merge_into_the_first_and_mark_agreement():
+    heat, geo = Proposal(np.zeros(3), "heatmap", 0.9), Proposal(np.zeros(3), "geometric", 0.5, plane=(np.array([0, 0, -1.0]), -800.0))
+    got = distinct([(np.array([0.0, 0, 700]), heat), (np.array([10.0, 0, 700]), geo), (np.array([100.0, 0, 700]), geo),
+                    (np.array([5.0, 0, 700]), heat)], 30.0)
+    assert [c[0] for c, _ in got] == [0.0, 100.0]
+    assert got[0][1].source == "heatmap+geometric" and got[0][1].agreed and got[0][1].plane[1] == -800.0
+    assert not got[1][1].agreed
+
+
+def nearest_point(d: np.ndarray, k: Intrinsics) -> np.ndarray:
+    """The 3D point of the frame's nearest pixel: in these scenes always on a wall top."""
+    v, u = np.unravel_index(np.argmin(np.where(d > 0, d, np.inf)), d.shape)
+    z = float(d[v, u])
+    return np.array([(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z + 10.0])
+
+
+def candidates(d: np.ndarray, c: np.ndarray | None, rng: np.random.Generator) -> list[np.ndarray]:
+    """The wall top, a random floor point and (with the body) the body's centre."""
+    u, v = rng.uniform(0, SMALL.width), rng.uniform(0, SMALL.height)
+    z = float(d[int(v), int(u)])
+    out = [nearest_point(d, SMALL), np.array([(u - SMALL.cx) / SMALL.fx * z, (v - SMALL.cy) / SMALL.fy * z, z])]
+    return out + ([] if c is None else [c])
+
+
+@pytest.fixture(scope="module")
+def trained() -> Verifier:
+    torch.manual_seed(0)
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    xs, ys, fs = [], [], []
+    for i in range(96):
+        d, c = scene(rng, i % 4 != 0)
+        for p in candidates(d, c, rng):
+            y = label_of(p, c, CFG)
+            if y is not None:
+                xs.append(verifier_input(d, SMALL, p, CFG)), ys.append(y), fs.append(i)
+    model = fit(CFG, Examples(np.stack(xs), np.array(ys, np.float32), np.array(fs), np.zeros(len(fs), bool), np.ones(96, bool)),
+                progress=False)
+    val = [scene(np.random.default_rng(1), i % 4 != 0) for i in range(32)]
+    vx, vy, vf = [], [], []
+    for i, (d, c) in enumerate(val):
+        for p in candidates(d, c, rng):
+            vx.append(verifier_input(d, SMALL, p, CFG)), vy.append(label_of(p, c, CFG) or 0.0), vf.append(i)
+    ex = Examples(np.stack(vx), np.array(vy, np.float32), np.array(vf), np.zeros(len(vf), bool), np.array([c is not None for _, c in val]))
+    best, agreed, right = frame_best(probabilities(model, ex.inputs), ex)
+    thr, _ = choose_thresholds(best, agreed, right, ex.present)
+    return Verifier(VerifierConfig(**{**CFG.__dict__, "threshold": thr, "threshold_agreed": thr}), model)
+
+
+def test_briefly_trained_verifier_prefers_the_body_to_the_wall_top_and_rejects_empty_scenes(trained: Verifier):
+    rng = np.random.default_rng(2)
+    right, wrong, missed, false = 0, 0, 0, 0
+    for i in range(24):
+        d, c = scene(rng, i % 4 != 0)
+        props = [(p, Proposal(p, "test", 0.0)) for p in candidates(d, c, rng)]
+        got = trained.choose(d, SMALL, props)
+        if c is None:
+            false += got.found
+            assert got.found or "below the verifier's threshold" in got.reason
+        elif not got.found:
+            missed += 1
+        elif np.linalg.norm(got.center - c) < 1.0:
+            right += 1
+        else:
+            wrong += 1
+    assert false == 0 and wrong == 0 and right >= 16, (right, wrong, missed, false)  # of 18 with a body
+
+
+def test_estimator_finds_a_verifier_run_beside_the_pose_run(tmp_path: Path):
+    pose = tmp_path / "mouse" / "seq-fast"
+    pose.mkdir(parents=True)
+    assert find_verifier(pose, "auto") is None
+    (tmp_path / "mouse" / VERIFIER_RUN).mkdir()
+    (tmp_path / "mouse" / VERIFIER_RUN / "config.json").write_text("{}")
+    assert find_verifier(pose, "auto") == tmp_path / "mouse" / VERIFIER_RUN
+    with pytest.raises(ValueError, match="not a verifier run"):
+        find_verifier(pose, tmp_path / "nowhere")
+
+
+def test_a_verifier_for_another_cube_is_refused(tmp_path: Path):
+    from train.run import save_json, save_weights
+
+    save_weights(CropNet(8), tmp_path)
+    save_json(tmp_path / "config.json", {**CFG.__dict__, "width": 8, "cube_mm": 50.0})
+    with pytest.raises(ValueError, match="trained for a 50 mm cube, the pose run uses 150 mm"):
+        Verifier.load(tmp_path, Target("top", CUBE, 0.0, REACH))
