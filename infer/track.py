@@ -11,9 +11,11 @@ Per chunk of N frames (all steps batched or vectorised over the chunk):
    in the cube), with the floor plane fitted once per image cell on the background (a static camera);
 4. one network pass for the chunk, then ``recentre`` passes cropping around each estimate's
    keypoint centroid (as :meth:`PoseEstimator.estimate_batch`);
-5. confidence: the fraction of keypoints that project onto foreground at their own depth; frames
-   below ``min_confidence`` are estimated again by the estimator's per-frame detection, and stay
-   not found unless that is confident.
+5. confidence: the fraction of keypoints that project onto foreground at their own depth; where
+   that is low and the estimator has a verifier (:mod:`infer.verify`), the verifier's probability
+   that the cube holds the object (a fish too slow to leave the background); frames still weak
+   are estimated again by the estimator's per-frame detection, and stay not found unless that is
+   confident (or verified).
 """
 
 from __future__ import annotations
@@ -93,6 +95,7 @@ class Tracker:
         self.timer = Timer()
         self.masks: np.ndarray | None = None  # the chunk's clean foreground (n, h, w), for confidence
         self.still = np.zeros(0, bool)  # per frame of the chunk: its guess is the last centre (no blob left)
+        self.verified = np.zeros(0, bool)
         self.prev: tuple[np.ndarray, np.ndarray] | None = None  # the last chunk's last frame and its keypoints (NaN: lost)
         self.fg = None if background is None else Foreground(
             k, self.cube, background, noise, settings.stride, settings.fg_mm, settings.noise_k, settings.fg_max_mm,
@@ -279,6 +282,7 @@ class Tracker:
         if self.twists:
             out["twists"] = np.full((n, t, 6), np.nan, np.float32)
         self.frame_planes.clear()
+        self.verified = np.zeros(n, bool)  # per frame: the verifier said the estimate's cube holds the object
         with self.timer("detect"):
             guesses = self._guesses(frames)
         idx = np.array([i for i, g in enumerate(guesses) if g is not None], int)
@@ -354,7 +358,7 @@ class Tracker:
                 before, kps = (self.prev or (None, None)) if i < self.s.still_gap else (None, None)
             lost = before is None or not np.isfinite(kps).all()
             conf = max(out["confidence"][i], 0.0 if lost else self.unchanged(frames[i], before, kps))
-            keep = conf >= self.s.min_confidence
+            keep = conf >= self.s.min_confidence or self.verified[i]
             out["confidence"][i] = conf
             out["found"][i] = keep
             out["source"][i] = TRACKED if keep else NOT_FOUND
@@ -372,7 +376,10 @@ class Tracker:
                 centers = kps.mean(1)
         with self.timer("confidence"):
             conf = self.confidence(frames[idx], kps, None if self.masks is None else self.masks[idx], centers)
-        good = (conf >= self.s.min_confidence) | self.still[idx]  # still frames: decided by _resolve_still
+        with self.timer("verify"):
+            conf, verified = self.verify(frames, idx, centers, conf)
+        self.verified[idx] = verified
+        good = (conf >= self.s.min_confidence) | verified | self.still[idx]  # still frames: decided by _resolve_still
         out["confidence"][idx] = conf
         out["center"][idx] = centers
         out["keypoints_raw"][idx] = kps  # those of frames not found end as NaN (track_chunk)
@@ -381,6 +388,22 @@ class Tracker:
         if self.twists:
             with self.timer("network"):
                 out["twists"][idx] = self.para_twists(images)
+
+    def verify(self, frames: np.ndarray, idx: np.ndarray, centers: np.ndarray, conf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(confidence, verified) of estimates at ``centers`` (m, 3) of frames ``idx``: where the
+        foreground says little (a body that moved too slowly to leave the background, or sits in it)
+        and the estimator has a verifier (:mod:`infer.verify`), its probability that the cube holds
+        the object, verified when it clears the verifier's threshold."""
+        verified = np.zeros(len(idx), bool)
+        ver = self.est.verifier
+        weak = np.flatnonzero(conf < self.s.min_confidence)
+        if ver is None or not len(weak):
+            return conf, verified
+        p = ver.probabilities_in([frames[idx[j]].astype(np.float32) for j in weak], self.k, centers[weak].astype(np.float64))
+        verified[weak] = p >= ver.cfg.threshold
+        conf = conf.copy()
+        conf[weak] = np.maximum(conf[weak], p)
+        return conf, verified
 
     def _redetect(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
         """The estimator's own detection for frames with a weak estimate (or all, without a
@@ -396,7 +419,9 @@ class Tracker:
                 continue
             masks = None if self.masks is None else self.masks[i : i + 1]
             conf = float(self.confidence(frames[i : i + 1], r.keypoints[None], masks, r.center[None])[0])
-            if conf >= self.s.min_confidence and conf > out["confidence"][i]:
+            if self.est.verifier is not None:  # found by the verifier: the object, even where the foreground misses it
+                conf = max(conf, r.confidence)
+            if (conf >= self.s.min_confidence or self.est.verifier is not None) and conf > out["confidence"][i]:
                 out["found"][i], out["source"][i], out["confidence"][i] = True, DETECTED, conf
                 out["keypoints_raw"][i], out["center"][i] = r.keypoints, r.center
 

@@ -10,6 +10,7 @@ likeliest score in the reason. The score is the estimate's presence probability.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -81,12 +82,16 @@ class Verifier:
             raise ValueError(f"verifier {run}: trained for a {cfg.cube_mm:g} mm cube, the pose run uses {target.cube_mm:g} mm")
         return cls(cfg, model, Path(run))
 
-    @torch.no_grad()
     def probabilities(self, depth_mm: np.ndarray, k: Intrinsics, centres: list[np.ndarray]) -> np.ndarray:
-        """The probability (N,) that the cube at each centre (3,) mm holds the object."""
-        if not centres:
+        """The probability (N,) that the cube at each centre (3,) mm of one frame holds the object."""
+        return self.probabilities_in([depth_mm] * len(centres), k, centres)
+
+    @torch.no_grad()
+    def probabilities_in(self, frames: Sequence[np.ndarray], k: Intrinsics, centres: Sequence[np.ndarray]) -> np.ndarray:
+        """The probability (N,) that the cube at centre i (3,) mm of frame i holds the object."""
+        if not len(centres):
             return np.zeros(0)
-        x = torch.from_numpy(np.stack([verifier_input(depth_mm, k, c, self.cfg) for c in centres]))
+        x = torch.from_numpy(np.stack([verifier_input(d, k, c, self.cfg) for d, c in zip(frames, centres, strict=True)]))
         return torch.sigmoid(self.graph(x)(x)).double().numpy()
 
     def graph(self, x: torch.Tensor) -> torch.nn.Module:

@@ -15,6 +15,7 @@ from infer.readers import open_recording
 from infer.readers.synthetic import SyntheticRecording, render_sequence, write_formats
 from infer.session import read_session
 from infer.track import TrackSettings, track, track_files
+from synth.camera import Intrinsics
 from train.config import resolve
 from train.loop import train
 
@@ -162,3 +163,30 @@ def test_a_mouse_that_stops_is_tracked_and_one_that_leaves_is_not(seq, run: Path
     assert data["found"][:26].all() and not data["found"][26:].any(), data["found"].astype(int)
     err = np.linalg.norm(data["keypoints_raw"][:26] - rec.keypoints[order[:26]], axis=-1).mean(-1)
     assert err[6:].mean() < 1.5 * err[:6].mean() + 2, (err[:6].mean(), err[6:].mean())
+
+
+class _Verifier:
+    """A verifier that says the object is where the truth is: probability 1 within 20 mm, else 0."""
+
+    def __init__(self, truth: np.ndarray):
+        self.truth, self.cfg = truth, type("Cfg", (), {"threshold": 0.9})()
+
+    def probabilities_in(self, frames, k, centres) -> np.ndarray:
+        return np.array([float(np.linalg.norm(c - self.truth) < 20) for c in centres])
+
+
+def test_a_verifier_vouches_for_weak_estimates_only_where_it_sees_the_object(run: Path) -> None:
+    from infer.track import Tracker
+
+    est = PoseEstimator.load(run)
+    tr = Tracker(est, Intrinsics(285.15, 285.15, 160.0, 120.0, 320, 240), None, TrackSettings(chunk=8))
+    frames = np.zeros((4, 240, 320), np.uint16)
+    truth = np.array([0.0, 0.0, 700.0])
+    centers = np.array([truth, truth + [5, 0, 0], truth + [100, 0, 0], truth])
+    conf = np.array([0.9, 0.1, 0.1, 0.0])
+    same, none = tr.verify(frames, np.arange(4), centers, conf)
+    assert (same == conf).all() and not none.any()  # no verifier: the foreground's confidence stands
+    est.verifier = _Verifier(truth)
+    got, verified = tr.verify(frames, np.arange(4), centers, conf)
+    assert verified.tolist() == [False, True, False, True]  # the strong frame needs no vouching; the far one is not it
+    np.testing.assert_allclose(got, [0.9, 1.0, 0.1, 1.0])
