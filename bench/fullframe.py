@@ -99,6 +99,37 @@ def full_frame_figures(run: Path, folder: Path, keypoints: list[int], modes: tup
     return out
 
 
+def detection_times(run: Path, folder: Path, per_size: int = 15) -> dict[str, dict[str, float]]:
+    """Per detection (:data:`DETECTIONS`) and frame size the median milliseconds of
+    :meth:`PoseEstimator.detect` on up to ``per_size`` frames of that size (after a warm-up on each)."""
+    from infer.estimator import PoseEstimator, check_depth
+    from infer.fullframe_eval import frame_intrinsics
+    from synth.shards import Split
+
+    split = Split(folder)
+    by_size: dict[str, list[int]] = {}
+    for i in range(len(split)):
+        s = split[i]
+        by_size.setdefault(f"{s['full'].shape[1]}x{s['full'].shape[0]}", []).append(i)
+    out: dict[str, dict[str, float]] = {}
+    for name, (detector, verifier) in DETECTIONS.items():
+        est = PoseEstimator.load(run, detector=detector, verifier=verifier)
+        if name != "geometric" and est.verifier is None:
+            continue
+        out[name] = {}
+        for size, idx in sorted(by_size.items()):
+            frames = [(check_depth(split[i]["full"]), frame_intrinsics(split, split[i])) for i in idx[:per_size]]
+            for d, k in frames:  # traced graphs' first calls
+                est.detect(d, k)
+            ms = []
+            for d, k in frames:
+                t0 = time.perf_counter()
+                est.detect(d, k)
+                ms.append(1000 * (time.perf_counter() - t0))
+            out[name][size] = float(np.median(ms))
+    return out
+
+
 def sequences(split_dir: Path) -> list[dict[str, np.ndarray]]:
     """The sequences split as recordings: frames (n, H, W), truth (n, T, 3) mm (NaN: absent), intrinsics."""
     from synth.shards import Split
@@ -115,10 +146,12 @@ def sequences(split_dir: Path) -> list[dict[str, np.ndarray]]:
     return out
 
 
-def tracking(run: Path, split_dir: Path, keypoints: list[int], repeat: int = 20, settings: Any = None) -> dict[str, Any]:
+def tracking(run: Path, split_dir: Path, keypoints: list[int], repeat: int = 20, settings: Any = None,
+             detection: str = "verified") -> dict[str, Any]:
     """Tracked (infer.track) against per-frame estimation on every sequence: error over found frames,
     found rate and jitter (mean acceleration error) raw, Savitzky-Golay and One-Euro; then the speed of
-    tracking one sequence repeated ``repeat`` times from a .npy, decoding and writing included."""
+    tracking one sequence repeated ``repeat`` times from a .npy, decoding and writing included.
+    ``detection``: a key of :data:`DETECTIONS` (the estimator's re-detection and verifier)."""
     from infer.detect import build_background
     from infer.estimator import PoseEstimator
     from infer.readers import open_recording
@@ -128,7 +161,8 @@ def tracking(run: Path, split_dir: Path, keypoints: list[int], repeat: int = 20,
     from infer.track import TrackSettings, track
     from synth.camera import Intrinsics
 
-    est = PoseEstimator.load(run)
+    detector, verifier = DETECTIONS[detection]
+    est = PoseEstimator.load(run, detector=detector, verifier=verifier)
     seqs = sequences(split_dir)
     acc: dict[str, list] = {k: [] for k in ("tracked_raw", "tracked_savgol", "tracked_one_euro", "per_frame")}
     found: dict[str, list] = {"tracked": [], "per_frame": []}
@@ -199,10 +233,14 @@ def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
         entry = {"crop": crop, "full_frames": full_frame_figures(run, root / "test_full", crop["keypoints"], ("none",)),
                  # single frames of recordings: without, and with the recording's own background (its median)
                  "sequence_frames": full_frame_figures(run, root / "sequences", crop["keypoints"], ("none", "sequence"))}
+        if method == "para":  # detection does not depend on the pose network
+            entry["detect_ms"] = detection_times(run, root / "test_full")
         if obj == "mouse":
             entry["held_out_mazes"] = full_frame_figures(run, root / "test_full_mazes", crop["keypoints"], ("none",))
         if method == "seq":
             entry["tracking"] = tracking(run, root / "sequences", crop["keypoints"])
+            if (runs / obj / "verifier-fast").is_dir():  # the same without the learned detection, for comparison
+                entry["tracking_geometric"] = tracking(run, root / "sequences", crop["keypoints"], repeat=0, detection="geometric")
         res[method] = entry
     return res
 
@@ -238,18 +276,32 @@ def full_frame_table(all_res: dict[str, dict[str, Any]], key: str) -> list[str]:
 
 
 def tracking_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
-    lines = ["| object | frames (with object) | estimate | found | reported while absent | mean over found (mm) | jitter (mm/frame^2) |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| object | frames (with object) | detection | estimate | found | reported while absent | mean over found (mm) | "
+             "jitter (mm/frame^2) |", "|---|---|---|---|---|---|---|---|"]
     names = {"per_frame": "per frame (detect every frame)", "tracked_raw": "tracked, raw", "tracked_savgol": "tracked, Savitzky-Golay",
              "tracked_one_euro": "tracked, One-Euro (causal)"}
     for obj, res in all_res.items():
-        t = res.get("seq", {}).get("tracking")
-        if not t:
-            continue
-        for key, label in names.items():
-            r = t[key]
-            lines.append(f"| {obj} | {t['frames']} ({t['frames_with_object']}) | {label} | {100 * r['found_rate']:.1f}% | "
-                         f"{r['false_positives']} | {_f(r['mean_mm_found'])} | {_f(r['jitter_mm_per_frame2'])} |")
+        seq = res.get("seq", {})
+        for key, det in (("tracking_geometric", "geometric"), ("tracking", "verified" if "tracking_geometric" in seq else "geometric")):
+            t = seq.get(key)
+            if not t:
+                continue
+            for name, label in names.items():
+                r = t[name]
+                lines.append(f"| {obj} | {t['frames']} ({t['frames_with_object']}) | {DETECTION_LABELS[det]} | {label} | "
+                             f"{100 * r['found_rate']:.1f}% | {r['false_positives']} | {_f(r['mean_mm_found'])} | "
+                             f"{_f(r['jitter_mm_per_frame2'])} |")
+    return lines
+
+
+def detection_time_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
+    """Median ms of single-frame detection per object, detection and frame size (test_full's cameras)."""
+    sizes = sorted({size for res in all_res.values() for t in res.get("para", {}).get("detect_ms", {}).values() for size in t},
+                   key=lambda x: [int(v) for v in x.split("x")])
+    lines = ["| object | detection | " + " | ".join(sizes) + " |", "|---|---|" + "---|" * len(sizes)]
+    for obj, res in all_res.items():
+        for det, t in res.get("para", {}).get("detect_ms", {}).items():
+            lines.append(f"| {obj} | {DETECTION_LABELS[det]} | " + " | ".join(_f(t.get(sz), 1) for sz in sizes) + " |")
     return lines
 
 
@@ -270,20 +322,28 @@ def speed_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
 
 def markdown(all_res: dict[str, dict[str, Any]]) -> str:
     any_res = next(iter(all_res.values()))
+    again = [f"{what} measured again {any_res[key]}, on the same runs and data." for key, what in
+             (("tracking_measured", "Tracking (its two tables)"), ("timing_measured", "Detection times"))
+             if any_res.get(key)]
     lines = [BEGIN, "## Full frames and tracking", "",
              f"Made by `make bench-fullframe` (`python -m bench.fullframe`), measured {any_res.get('measured')} at commit "
              f"`{str(any_res.get('commit'))[:10]}`, on this machine's 2 cores. Data: `synth all --size small` per object (arenas, "
              "cameras, 10% empty frames, 10% partly out of view in test_full; the mouse trained without mazes), para and seq of the "
              "fast preset without the roll-in ablation (mouse: para 6000 steps, seq 1000 per stage; fish and hand, to fit the session's "
-             "CPU time: `--para-steps 3000 --seq-steps 500`). Errors over the report's keypoint set (NYU-14 for the hand). "
-             "A mean over found frames always stands beside the found rate."
-             + (f" Tracking (the last two tables) measured again {any_res['tracking_measured']}, on the same runs and data."
-                if any_res.get("tracking_measured") else ""), "",
+             "CPU time: `--para-steps 3000 --seq-steps 500`). Detection: *geometric* is `infer.detect` alone; *proposals + verifier* "
+             "is `infer.verify`: the learned centre detector (`train.detector`, 6000 steps on the `detect_train` full frames, 20% "
+             "without the object) proposes its 5 strongest peaks beside the geometric blob, and the verifier (`train.verifier`, "
+             "2000 steps on proposals mined from the same frames, thresholds chosen on `detect_val`) picks one or says absent. "
+             "Errors over the report's keypoint set (NYU-14 for the hand). A mean over found frames always stands beside the found "
+             "rate; pipeline FPS is the whole of `PoseEstimator.estimate` at batch 1 (detection, crops, network, re-centring, "
+             "confidence).", *([""] + [" ".join(again)] if again else []), "",
              "### Full frames through detection (test_full: a new arena and camera pose per frame)", "",
              *full_frame_table(all_res, "full_frames"), "",
              "### Frames of recordings, one at a time, without and with the recording's background (sequences split)", "",
              *full_frame_table(all_res, "sequence_frames"), "",
              "### An arena kind held out of training (the mouse on plus and Y mazes)", "", *full_frame_table(all_res, "held_out_mazes"), "",
+             "### Single-frame detection time (median ms per frame, test_full's cameras, no background)", "",
+             *detection_time_table(all_res), "",
              "### Tracking the sequences split against per-frame estimation (seq)", "", *tracking_table(all_res), "",
              "### Speed of `infer track` (seq, one sequence repeated, from .npy)", "", *speed_table(all_res), "", END]
     return "\n".join(lines)
@@ -314,13 +374,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--resume", action="store_true", help="reuse finished steps (results/fullframe/steps.json)")
     ap.add_argument("--measure-only", action="store_true", help="only the measurements, on runs already trained")
     ap.add_argument("--tracking-only", action="store_true", help="measure tracking again, keep the other figures of results/fullframe")
+    ap.add_argument("--timing-only", action="store_true", help="measure detection times again, keep the other figures")
     args = ap.parse_args(argv)
     env = {**os.environ, "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "egl")}
     started, sha = time.strftime("%Y-%m-%d %H:%M %Z"), commit()
     done = load_done(args.results) if args.resume else {}
     for obj in args.objects:
         steps = plan(obj, args.size, args.data, args.runs, args.workers, args.seq_steps, args.para_steps)
-        for step in [] if args.measure_only or args.tracking_only else steps:
+        for step in [] if args.measure_only or args.tracking_only or args.timing_only else steps:
             old = done.get(step.name)
             if old is not None and old.argv == step.argv:
                 print(f"== {step.name}: done by the invocation of {old.started} ({old.seconds:.0f} s)", flush=True)
@@ -330,6 +391,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             done[step.name] = step
             save_done(args.results, done)
         t0 = time.perf_counter()
+        if args.timing_only:
+            res = json.loads((args.results / f"{obj}.json").read_text())
+            res["para"]["detect_ms"] = detection_times(args.runs / obj / "para-fast", args.data / obj / "test_full")
+            res["timing_measured"] = f"{started} at {sha[:10]}"
+            (args.results / f"{obj}.json").write_text(json.dumps(res, indent=1))
+            continue
         if args.tracking_only:
             res = json.loads((args.results / f"{obj}.json").read_text())
             res["seq"]["tracking"] = tracking(args.runs / obj / "seq-fast", args.data / obj / "sequences", res["seq"]["crop"]["keypoints"])
