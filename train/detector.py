@@ -35,7 +35,7 @@ from skeletons.config import parse_overrides
 from synth.camera import Intrinsics, project
 from synth.shards import Split
 from train.loop import batch_indices, optimizer
-from train.run import CONFIG, METRICS, RunError, load_weights, save_json, save_weights
+from train.run import CONFIG, METRICS, RunError, load_network_run, save_json, save_weights
 
 NAME = "detector-fast"  # the run folder's name under runs/<object>/
 OUT_STRIDE = 2  # grid cells per heatmap cell
@@ -411,22 +411,7 @@ def train(cfg: DetectorConfig, data: Path, runs: Path, train_split: str = "detec
 
 def load_detector(folder: str | Path) -> tuple[DetectorConfig, CentreNet]:
     """(config, network in eval mode) of a detector run folder."""
-    folder = Path(folder)
-    path = folder / CONFIG
-    if not path.is_file():
-        raise RunError(f"{path}: not a detector run (no config.json); train one with python -m train.detector")
-    raw = json.loads(path.read_text())
-    known = {f.name for f in dataclasses.fields(DetectorConfig)}
-    if "cube_cells" not in raw or set(raw) - known:
-        raise RunError(f"{path}: not a detector config (keys {sorted(set(raw) - known)[:3]} unknown or cube_cells missing)")
-    cfg = DetectorConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
-    model = CentreNet(cfg.width)
-    try:
-        load_weights(model, folder)
-    except RuntimeError as e:  # tensor shapes of another version of the network
-        raise RunError(f"{folder}: weights do not fit this version's detector network ({str(e).splitlines()[-1].strip()}); "
-                       "train it again") from None
-    return cfg, model.eval()
+    return load_network_run(folder, DetectorConfig, lambda cfg: CentreNet(cfg.width), "cube_cells", "detector", "train.detector")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -7,6 +7,7 @@ here unpickles arbitrary objects: weights are safetensors, optimiser state loads
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -131,3 +132,25 @@ def load_model(folder: Path, package_dirs: tuple[str, ...] = ()) -> tuple[TrainC
     load_weights(model, folder)
     model.eval()
     return cfg, skel, model, cube
+
+
+def load_network_run(folder: str | Path, config_cls: type, make_net, marker: str, what: str, trainer: str) -> tuple[Any, nn.Module]:
+    """(config, network in eval mode) of a small network's run folder (a detector's, a verifier's):
+    its config.json as ``config_cls`` (lists become tuples; ``marker`` must be one of its keys) and
+    its weights in ``make_net(config)``; a folder that is not one names what to run instead."""
+    folder = Path(folder)
+    path = folder / CONFIG
+    if not path.is_file():
+        raise RunError(f"{path}: not a {what} run (no config.json); train one with python -m {trainer}")
+    raw = json.loads(path.read_text())
+    known = {f.name for f in dataclasses.fields(config_cls)}
+    if marker not in raw or set(raw) - known:
+        raise RunError(f"{path}: not a {what} config (keys {sorted(set(raw) - known)[:3]} unknown or {marker} missing)")
+    cfg = config_cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+    model = make_net(cfg)
+    try:
+        load_weights(model, folder)
+    except RuntimeError as e:  # tensor shapes of another version of the network
+        raise RunError(f"{folder}: weights do not fit this version's {what} network ({str(e).splitlines()[-1].strip()}); "
+                       "train it again") from None
+    return cfg, model.eval()

@@ -39,7 +39,7 @@ from synth.camera import Intrinsics
 from synth.shards import Split
 from train.loop import batch_indices, optimizer
 from train.preprocess import crop_normalized
-from train.run import CONFIG, METRICS, RunError, load_weights, save_json, save_weights
+from train.run import CONFIG, METRICS, RunError, load_network_run, save_json, save_weights
 
 NAME = "verifier-fast"  # the run folder's name, beside the pose run (runs/<object>/)
 
@@ -277,22 +277,7 @@ def train(cfg: VerifierConfig, propose: Proposer, refine, data: Path, out: Path,
 
 def load_verifier(folder: str | Path) -> tuple[VerifierConfig, CropNet]:
     """(config, network in eval mode) of a verifier run folder."""
-    folder = Path(folder)
-    path = folder / CONFIG
-    if not path.is_file():
-        raise RunError(f"{path}: not a verifier run (no config.json); train one with python -m train.verifier")
-    raw = json.loads(path.read_text())
-    known = {f.name for f in dataclasses.fields(VerifierConfig)}
-    if "context" not in raw or set(raw) - known:
-        raise RunError(f"{path}: not a verifier config (keys {sorted(set(raw) - known)[:3]} unknown or context missing)")
-    cfg = VerifierConfig(**raw)
-    model = CropNet(cfg.width)
-    try:
-        load_weights(model, folder)
-    except RuntimeError as e:
-        raise RunError(f"{folder}: weights do not fit this version's verifier network ({str(e).splitlines()[-1].strip()}); "
-                       "train it again") from None
-    return cfg, model.eval()
+    return load_network_run(folder, VerifierConfig, lambda cfg: CropNet(cfg.width), "context", "verifier", "train.verifier")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -327,7 +312,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     m = json.loads((folder / METRICS).read_text())["val"]
     print(f"{folder}: val found {m['found_right']}/{m['frames_with_object']} (wrong object {m['wrong_object']}), "
-          f"false positives {m['false_positives']}/{m['frames_without_object']}, thresholds {m['threshold']:.3f}, agreed {m['threshold_agreed']:.3f}")
+          f"false positives {m['false_positives']}/{m['frames_without_object']}, "
+          f"thresholds {m['threshold']:.3f}, agreed {m['threshold_agreed']:.3f}")
     return 0
 
 
