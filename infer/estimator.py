@@ -197,10 +197,13 @@ class PoseEstimator:
         self._background = (weakref.ref(background), k, g, plane)
         return g, plane
 
-    def detect(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
+    def detect(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None, learned: bool = True) -> Detection:
         """Detection on a checked frame (float32 mm), with the background if any: with a verifier,
         its choice among the proposals (:mod:`infer.verify`); else the learned detector's
-        (:mod:`infer.centre_detector`) when the estimator has one; else the geometric one's."""
+        (:mod:`infer.centre_detector`) when the estimator has one; else (or not ``learned``) the
+        geometric one's."""
+        if not learned:
+            return self.geometric(d, k, background)
         if self.verifier is not None:
             props = proposals(d, k, self.centre, self.geometric(d, k, background), background, self.verifier.cfg.top)
             return self.verifier.choose(d, k, self.refined(d, k, props))
@@ -235,7 +238,8 @@ class PoseEstimator:
         return object_crop(d, k, c, self.cube_mm, self.cfg.model_px, self.floor, fit=training_plane, plane=plane), c
 
     def prepare(self, depth: np.ndarray, intrinsics, background: np.ndarray | None = None,
-                at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, Detection, np.ndarray, Intrinsics] | Estimate:
+                at: np.ndarray | None = None,
+                learned: bool = True) -> tuple[np.ndarray, np.ndarray, Detection, np.ndarray, Intrinsics] | Estimate:
         """(network input (R, R), centre, detection, checked frame, intrinsics) of a frame, or an
         Estimate saying why there is none; ``at`` (3,) mm: crop there instead of detecting."""
         d = check_depth(depth)
@@ -246,7 +250,7 @@ class PoseEstimator:
             plane = floor_plane(make_grid(d, k), np.random.default_rng(0)) if self.target.view == "top" else None
             det = Detection(np.asarray(at, np.float64), plane=plane)
         else:
-            det = self.detect(d, k, background)
+            det = self.detect(d, k, background, learned)
         if not det.found:
             return Estimate(None, reason=det.reason)
         return (*self.crop_at(d, k, det.center, det.plane, iters=1), det, d, k)
@@ -266,18 +270,20 @@ class PoseEstimator:
 
     def estimate_batch(self, depths: Sequence[np.ndarray], intrinsics: Sequence,
                        background: np.ndarray | Sequence[np.ndarray | None] | None = None,
-                       at: Sequence[np.ndarray | None] | None = None) -> list[Estimate]:
+                       at: Sequence[np.ndarray | None] | None = None, learned: bool = True) -> list[Estimate]:
         """Many frames at once: detection per frame, one network pass for all found objects, then
         ``recentre`` passes, each cropping again around the last estimate's keypoint centroid, then
         a confidence per estimate. ``background``: one (H, W) for every frame, or one per frame;
-        ``at``: per frame a centre (3,) mm to crop around instead of detecting, or None."""
+        ``at``: per frame a centre (3,) mm to crop around instead of detecting, or None;
+        ``learned``: False for the geometric detector alone (:meth:`detect`). With a verifier the
+        confidence is its probability: the detection's own, or at the final crop's centre."""
         n = len(depths)
         bgs = list(background) if isinstance(background, (list, tuple)) else [background] * n
         ats = [None] * n if at is None else list(at)
         for what, got in (("intrinsics", len(intrinsics)), ("backgrounds", len(bgs)), ("centres", len(ats))):
             if got != n:
                 raise ValueError(f"estimate_batch: {n} frames but {got} {what}")
-        prepared = [self.prepare(*args) for args in zip(depths, intrinsics, bgs, ats, strict=True)]
+        prepared = [self.prepare(*args, learned=learned) for args in zip(depths, intrinsics, bgs, ats, strict=True)]
         found = [i for i, p in enumerate(prepared) if not isinstance(p, Estimate)]
         out: list[Estimate] = [p if isinstance(p, Estimate) else Estimate(None) for p in prepared]
         if not found:
@@ -291,8 +297,8 @@ class PoseEstimator:
         for j, i in enumerate(found):
             plane = prepared[i][2].plane
             if self.verifier is not None:  # how likely the cube holds the object: the detection's, or at the crop
-                det = prepared[i][2]
-                value = det.score if ats[i] is None else float(self.verifier.probabilities(*frames[i], [crops[j][1]])[0])
+                by_verifier = ats[i] is None and learned
+                value = prepared[i][2].score if by_verifier else float(self.verifier.probabilities(*frames[i], [crops[j][1]])[0])
             else:
                 value = confidence(*frames[i], kps[j], None if first is None else first[j], self.skel.parents, self.target, plane).value
             out[i] = Estimate(kps[j].astype(np.float32), crops[j][1], confidence=value)

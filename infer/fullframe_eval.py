@@ -102,9 +102,12 @@ def evaluate_full_frames(est: PoseEstimator, folder: str | Path, modes: tuple[st
     out: dict[str, Any] = {"folder": str(folder), "frames": len(idx)}
     for mode in modes:
         bgs = backgrounds(split, idx, mode)
-        s0 = split[idx[0]]
-        for _ in range(warmup):  # a traced graph's first calls are slow
-            est.estimate(s0["full"], frame_intrinsics(split, s0), background=bgs[idx[0]])
+        first = {}  # the first frame of each size: traced graphs' first calls are slow (a recording has one size)
+        for i in idx:
+            first.setdefault(split[i]["full"].shape, i)
+        for i in first.values():
+            for _ in range(warmup):
+                est.estimate(split[i]["full"], frame_intrinsics(split, split[i]), background=bgs[i])
         records = []
         for i in idx:
             s = split[i]

@@ -413,15 +413,18 @@ class Tracker:
         weak = weak if every else self._spaced(weak)
         if not len(weak):
             return
-        res = self.est.estimate_batch([frames[i] for i in weak], [self.k] * len(weak), background=self.bg)
+        # top views with a background: the geometric detector of what moved (fast, and reliable there), its
+        # estimate checked below; else the estimator's own choice (its verifier's, when it has one)
+        res = self.est.estimate_batch([frames[i] for i in weak], [self.k] * len(weak), background=self.bg, learned=every)
+        ver = self.est.verifier
         for i, r in zip(weak, res, strict=True):
             if not r.found:
                 continue
             masks = None if self.masks is None else self.masks[i : i + 1]
-            conf = float(self.confidence(frames[i : i + 1], r.keypoints[None], masks, r.center[None])[0])
-            if self.est.verifier is not None:  # found by the verifier: the object, even where the foreground misses it
-                conf = max(conf, r.confidence)
-            if (conf >= self.s.min_confidence or self.est.verifier is not None) and conf > out["confidence"][i]:
+            seen = float(self.confidence(frames[i : i + 1], r.keypoints[None], masks, r.center[None])[0])
+            vouched = ver is not None and (every or r.confidence >= ver.cfg.threshold)  # the object, where the foreground misses it
+            conf = max(seen, r.confidence) if ver is not None else seen
+            if (seen >= self.s.min_confidence or vouched) and conf > out["confidence"][i]:
                 out["found"][i], out["source"][i], out["confidence"][i] = True, DETECTED, conf
                 out["keypoints_raw"][i], out["center"][i] = r.keypoints, r.center
 

@@ -16,13 +16,15 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch.nn import functional as F
 
 from infer.centre_detector import CentreDetector
 from infer.detect import Detection, Plane, Target
 from synth.camera import Intrinsics
 from train.verifier import CropNet, VerifierConfig, load_verifier, verifier_input
 
-MAX_GRAPHS = 12  # batch sizes (proposals per frame) kept traced
+MAX_GRAPHS = 12  # batch sizes kept traced
+BATCH_STEP = 8  # batches are padded to a multiple of this (one graph for a frame's proposals)
 
 
 @dataclass(frozen=True)
@@ -92,7 +94,9 @@ class Verifier:
         if not len(centres):
             return np.zeros(0)
         x = torch.from_numpy(np.stack([verifier_input(d, k, c, self.cfg) for d, c in zip(frames, centres, strict=True)]))
-        return torch.sigmoid(self.graph(x)(x)).double().numpy()
+        n = len(x)
+        x = F.pad(x, (0, 0, 0, 0, 0, 0, 0, -n % BATCH_STEP))  # few batch sizes, few traced graphs
+        return torch.sigmoid(self.graph(x)(x))[:n].double().numpy()
 
     def graph(self, x: torch.Tensor) -> torch.nn.Module:
         """The network traced and frozen for this batch size (up to :data:`MAX_GRAPHS` of them): the
