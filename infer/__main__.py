@@ -106,20 +106,30 @@ def _track_parser(sub) -> None:
     t.add_argument("--chunk", type=int, default=128, help="frames per batch and per written chunk")
     t.add_argument("--video-frames", type=int, default=1800, help="frames in the overlay MP4 (0: none, -1: all)")
     t.add_argument("--no-background", action="store_true", help="detect on every frame (slow): for an object that stays put")
+    t.add_argument("--nwb", action="store_true", help="also the session as NWB through ndx-pose (pip install -e .[nwb])")
 
 
 def _track(args: argparse.Namespace) -> int:
     from infer.track import TrackSettings, track_files
 
     frames = None if args.video_frames < 0 else args.video_frames
+    if args.nwb:
+        try:
+            import ndx_pose  # noqa: F401  (before hours of tracking, not after)
+        except ImportError:
+            raise ValueError("--nwb needs ndx-pose: pip install -e .[nwb]") from None
     res = track_files(args.recording, args.run, args.out, args.camera, args.intrinsics, args.size, not args.no_smooth,
                       args.resume, frames, TrackSettings(chunk=args.chunk, background=not args.no_background))
+    if args.nwb:
+        from infer.nwb import write_nwb
+
+        res["nwb"] = write_nwb(res["h5"])
     n, sec = res["frames"], res["seconds"]
     busy = sum(v for k, v in sec.items() if k != "video")
     print(f"{n} frames in {busy:.1f} s = {n / max(busy, 1e-9):.0f} frames/s (decode, detect, crop, network, write; "
           f"overlay video apart: {sec.get('video', 0):.1f} s)", file=sys.stderr)
     print(", ".join(f"{k} {1000 * v / max(n, 1):.2f} ms/frame" for k, v in sec.items()), file=sys.stderr)
-    for key in ("h5", "csv", "mp4", "png"):
+    for key in ("h5", "csv", "mp4", "png", "nwb"):
         if res.get(key):
             print(res[key])
     return 0

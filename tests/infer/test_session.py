@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from infer.session import SessionMeta, SessionWriter, read_session
+from infer.session import SessionMeta, SessionWriter, read_session, write_hdf5
 from infer.smoothing import savgol
 
 NAMES = ["head", "neck", "tail"]
@@ -81,3 +81,31 @@ def test_resume_continues_and_checks_its_meta(tmp_path: Path) -> None:
     assert "other chunk" in str(err.value) and "without --resume" in str(err.value)
     fresh = SessionWriter(tmp_path, "s", _meta(), resume=False)
     assert fresh.next_frame() == 0
+
+
+def test_nwb_export_holds_the_session_in_metres_with_its_skeleton(tmp_path: Path) -> None:
+    pytest.importorskip("ndx_pose")  # the nwb extra; CI's dev install has it
+    from pynwb import NWBHDF5IO
+
+    from infer.nwb import write_nwb
+
+    rng = np.random.default_rng(0)
+    n, names, parents = 12, ["head", "neck", "back"], [-1, 0, 1]
+    kp = rng.uniform(-200, 900, (n, 3, 3)).astype(np.float32)
+    kp[4] = np.nan  # a frame not found
+    data = {"frame": np.arange(n), "timestamp": np.arange(n) / 30.0, "found": np.isfinite(kp[:, 0, 0]),
+            "confidence": rng.uniform(0, 1, n).astype(np.float32), "center": kp.mean(1), "keypoints_raw": kp, "keypoints": kp}
+    meta = SessionMeta("rec.npy", n, "runs/mouse/seq-fast", names, parents, [570.3, 570.3, 320.0, 240.0, 640, 480], 150.0, 128)
+    h5 = write_hdf5(tmp_path / "s.h5", data, meta, {})
+    path = write_nwb(h5)
+    with NWBHDF5IO(str(path), "r") as io:
+        f = io.read()
+        pose = f.processing["behavior"]["PoseEstimation"]
+        for j, name in enumerate(names):
+            s = pose.pose_estimation_series[name]
+            np.testing.assert_allclose(s.data[:], kp[:, j] / 1000.0, rtol=1e-6)  # mm -> m, NaN kept
+            np.testing.assert_allclose(s.timestamps[:], data["timestamp"])
+            np.testing.assert_allclose(s.confidence[:], data["confidence"])
+        assert list(pose.skeleton.nodes[:]) == names
+        assert pose.skeleton.edges[:].tolist() == [[0, 1], [1, 2]]  # parent -> child
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["s.h5", "s.nwb"]  # no partial file left
