@@ -87,7 +87,7 @@ track: $(STAMP)
 	  $(PY) -m train --object $(SKEL) $(PKG) --method para --preset fast || exit 1; run=runs/$$name/para-fast; fi; \
 	$(PY) -m infer.readers.synthetic $$out/input --object $(SKEL) $(PKG) --frames $(TRACK_FRAMES) \
 	  --absent $$(( $(TRACK_FRAMES) / 2 )),$$(( $(TRACK_FRAMES) * 2 / 3 )) --formats npy,bag && \
-	$(PY) -m infer track $$out/input/recording.npy --run $$run --intrinsics $$(cat $$out/input/intrinsics.txt) --out $$out/npy && \
+	$(PY) -m infer track $$out/input/recording.npy --run $$run --intrinsics $$(cat $$out/input/intrinsics.txt) --out $$out/npy --nwb && \
 	$(PY) -m infer track $$out/input/recording.bag --run $$run --out $$out/bag && ls -l $$out/npy $$out/bag
 
 bench-fk: $(STAMP)
