@@ -104,13 +104,13 @@ def test_bad_input_leaves_nothing_complete(seq, run: Path, tmp_path: Path, capsy
     assert not list(out.glob("*.h5"))
 
 
-def test_command_line_writes_the_four_outputs(seq, run: Path, tmp_path: Path) -> None:
+def test_command_line_writes_the_five_outputs(seq, run: Path, tmp_path: Path) -> None:
     rec, folder = seq
     code = main(["track", str(folder / "png"), "--run", str(run), "--intrinsics", "285.15,285.15,160,120", "--out", str(tmp_path),
-                 "--chunk", "16"])
+                 "--chunk", "16", "--nwb"])
     assert code == 0
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == ["png.csv", "png.h5", "png.mp4", "png_summary.png"]
+    assert names == ["png.csv", "png.h5", "png.mp4", "png.nwb", "png_summary.png"]
     with av.open(str(tmp_path / "png.mp4")) as c:
         frames = [f.to_ndarray(format="bgr24") for f in c.decode(video=0)]
     assert len(frames) == N and frames[0].shape == (240, 320, 3)
