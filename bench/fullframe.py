@@ -99,18 +99,20 @@ def full_frame_figures(run: Path, folder: Path, keypoints: list[int], modes: tup
     return out
 
 
-def detection_times(run: Path, folder: Path, per_size: int = 15) -> dict[str, dict[str, float]]:
+def detection_times(run: Path, folders: list[Path], per_size: int = 15) -> dict[str, dict[str, float]]:
     """Per detection (:data:`DETECTIONS`) and frame size the median milliseconds of
-    :meth:`PoseEstimator.detect` on up to ``per_size`` frames of that size (after a warm-up on each)."""
+    :meth:`PoseEstimator.detect` on up to ``per_size`` frames of that size from ``folders`` (after a
+    warm-up on each)."""
     from infer.estimator import PoseEstimator, check_depth
     from infer.fullframe_eval import frame_intrinsics
     from synth.shards import Split
 
-    split = Split(folder)
-    by_size: dict[str, list[int]] = {}
-    for i in range(len(split)):
-        s = split[i]
-        by_size.setdefault(f"{s['full'].shape[1]}x{s['full'].shape[0]}", []).append(i)
+    by_size: dict[str, list[tuple[Split, int]]] = {}
+    for folder in folders:
+        split = Split(folder)
+        for i in range(len(split)):
+            s = split[i]
+            by_size.setdefault(f"{s['full'].shape[1]}x{s['full'].shape[0]}", []).append((split, i))
     out: dict[str, dict[str, float]] = {}
     for name, (detector, verifier) in DETECTIONS.items():
         est = PoseEstimator.load(run, detector=detector, verifier=verifier)
@@ -118,7 +120,7 @@ def detection_times(run: Path, folder: Path, per_size: int = 15) -> dict[str, di
             continue
         out[name] = {}
         for size, idx in sorted(by_size.items()):
-            frames = [(check_depth(split[i]["full"]), frame_intrinsics(split, split[i])) for i in idx[:per_size]]
+            frames = [(check_depth(sp[i]["full"]), frame_intrinsics(sp, sp[i])) for sp, i in idx[:per_size]]
             for d, k in frames:  # traced graphs' first calls
                 est.detect(d, k)
             ms = []
@@ -234,7 +236,7 @@ def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
                  # single frames of recordings: without, and with the recording's own background (its median)
                  "sequence_frames": full_frame_figures(run, root / "sequences", crop["keypoints"], ("none", "sequence"))}
         if method == "para":  # detection does not depend on the pose network
-            entry["detect_ms"] = detection_times(run, root / "test_full")
+            entry["detect_ms"] = detection_times(run, [root / "test_full", root / "sequences"])
         if obj == "mouse":
             entry["held_out_mazes"] = full_frame_figures(run, root / "test_full_mazes", crop["keypoints"], ("none",))
         if method == "seq":
@@ -393,7 +395,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         t0 = time.perf_counter()
         if args.timing_only:
             res = json.loads((args.results / f"{obj}.json").read_text())
-            res["para"]["detect_ms"] = detection_times(args.runs / obj / "para-fast", args.data / obj / "test_full")
+            res["para"]["detect_ms"] = detection_times(args.runs / obj / "para-fast", [args.data / obj / d for d in ("test_full", "sequences")])
             res["timing_measured"] = f"{started} at {sha[:10]}"
             (args.results / f"{obj}.json").write_text(json.dumps(res, indent=1))
             continue

@@ -413,8 +413,8 @@ class Tracker:
         weak = weak if every else self._spaced(weak)
         if not len(weak):
             return
-        # top views with a background: the geometric detector of what moved (fast, and reliable there), its
-        # estimate checked below; else the estimator's own choice (its verifier's, when it has one)
+        # top views with a background: the geometric detector of what moved (fast), its estimate then checked
+        # by the verifier when there is one (else by the foreground); else the estimator's own choice
         res = self.est.estimate_batch([frames[i] for i in weak], [self.k] * len(weak), background=self.bg, learned=every)
         ver = self.est.verifier
         for i, r in zip(weak, res, strict=True):
@@ -424,7 +424,8 @@ class Tracker:
             seen = float(self.confidence(frames[i : i + 1], r.keypoints[None], masks, r.center[None])[0])
             vouched = ver is not None and (every or r.confidence >= ver.cfg.threshold)  # the object, where the foreground misses it
             conf = max(seen, r.confidence) if ver is not None else seen
-            if (seen >= self.s.min_confidence or vouched) and conf > out["confidence"][i]:
+            ok = vouched if ver is not None else seen >= self.s.min_confidence  # with a verifier, it decides
+            if ok and conf > out["confidence"][i]:
                 out["found"][i], out["source"][i], out["confidence"][i] = True, DETECTED, conf
                 out["keypoints_raw"][i], out["center"][i] = r.keypoints, r.center
 
