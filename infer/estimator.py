@@ -1,9 +1,10 @@
 """PoseEstimator: a full depth frame in mm -> keypoints (T, 3) in mm in the camera frame.
 
 Detection (:mod:`infer.detect`: the floor and the object on it, or the nearest layer; with a
-background, what moved; or the learned centre detector, :mod:`infer.centre_detector`), then the same cube crop and normalisation as training
-(:mod:`train.preprocess`), the trained network, a re-centred second pass, and a confidence
-(:mod:`infer.confidence`).
+background, what moved; or the learned centre detector, :mod:`infer.centre_detector`; with a
+verifier, both propose and it chooses, :mod:`infer.verify`), then the same cube crop and
+normalisation as training (:mod:`train.preprocess`), the trained network, a re-centred second pass,
+and a confidence (the verifier's probability, else :mod:`infer.confidence`).
 """
 
 from __future__ import annotations
