@@ -344,7 +344,7 @@ def markdown(all_res: dict[str, dict[str, Any]]) -> str:
              "### Frames of recordings, one at a time, without and with the recording's background (sequences split)", "",
              *full_frame_table(all_res, "sequence_frames"), "",
              "### An arena kind held out of training (the mouse on plus and Y mazes)", "", *full_frame_table(all_res, "held_out_mazes"), "",
-             "### Single-frame detection time (median ms per frame, test_full's cameras, no background)", "",
+             "### Single-frame detection time (median ms per frame, the cameras of test_full and the sequences, no background)", "",
              *detection_time_table(all_res), "",
              "### Tracking the sequences split against per-frame estimation (seq)", "", *tracking_table(all_res), "",
              "### Speed of `infer track` (seq, one sequence repeated, from .npy)", "", *speed_table(all_res), "", END]
