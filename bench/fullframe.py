@@ -32,6 +32,9 @@ BEGIN, END = "<!-- fullframe:begin -->", "<!-- fullframe:end -->"
 FAST = ["seq.ablation=false"]  # the roll-in ablation belongs to the paper table, not here
 # full frames for the learned detector and its verifier: frames (train, val) and the synth seed
 DETECT_FRAMES = {"mouse": (2000, 300, 11), "fish": (1500, 200, 21), "hand": (1500, 200, 21)}
+# the verifier's training: the mouse's wider and longer (on detect_val: 199 of 227 found against 194 with
+# 2000 steps at width 16, 0 of 73 reported in empty frames with either)
+VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 DETECTION_LABELS = {"geometric": "geometric", "verified": "proposals + verifier"}
@@ -65,7 +68,8 @@ def detection_steps(obj: str, data: Path, runs: Path, workers: int, kinds: list[
     steps.append(Step(f"{obj}: train detector", ["-m", "train.detector", "--object", obj, "--data", str(data), "--runs", str(runs),
                                                  "--steps", "6000", "--quiet"]))
     steps.append(Step(f"{obj}: train verifier", ["-m", "train.verifier", "--run", str(runs / obj / "para-fast"), "--detector",
-                                                 str(runs / obj / "detector-fast"), "--data", str(data), "--steps", "2000", "--quiet"]))
+                                                 str(runs / obj / "detector-fast"), "--data", str(data), "--quiet",
+                                                 *VERIFIER_ARGS.get(obj, ["--steps", "2000"])]))
     return steps
 
 
@@ -335,7 +339,8 @@ def markdown(all_res: dict[str, dict[str, Any]]) -> str:
              "CPU time: `--para-steps 3000 --seq-steps 500`). Detection: *geometric* is `infer.detect` alone; *proposals + verifier* "
              "is `infer.verify`: the learned centre detector (`train.detector`, 6000 steps on the `detect_train` full frames, 20% "
              "without the object) proposes its 5 strongest peaks beside the geometric blob, and the verifier (`train.verifier`, "
-             "2000 steps on proposals mined from the same frames, thresholds chosen on `detect_val`) picks one or says absent. "
+             "2000 steps on proposals mined from the same frames, the mouse's 5000 at width 24; thresholds chosen on `detect_val`) "
+             "picks one or says absent. "
              "Errors over the report's keypoint set (NYU-14 for the hand). A mean over found frames always stands beside the found "
              "rate; pipeline FPS is the whole of `PoseEstimator.estimate` at batch 1 (detection, crops, network, re-centring, "
              "confidence).", *([""] + [" ".join(again)] if again else []), "",
