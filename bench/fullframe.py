@@ -331,9 +331,12 @@ def markdown(all_res: dict[str, dict[str, Any]]) -> str:
     again = [f"{what} measured again {any_res[key]}, on the same runs and data." for key, what in
              (("tracking_measured", "Tracking (its two tables)"), ("timing_measured", "Detection times"))
              if any_res.get(key)]
+    when = {(r.get("measured"), str(r.get("commit"))[:10]) for r in all_res.values()}
+    measured = (f"measured {any_res.get('measured')} at commit `{str(any_res.get('commit'))[:10]}`" if len(when) == 1 else
+                "measured " + "; ".join(f"{o} {r.get('measured')} at `{str(r.get('commit'))[:10]}`" for o, r in all_res.items()))
     lines = [BEGIN, "## Full frames and tracking", "",
-             f"Made by `make bench-fullframe` (`python -m bench.fullframe`), measured {any_res.get('measured')} at commit "
-             f"`{str(any_res.get('commit'))[:10]}`, on this machine's 2 cores. Data: `synth all --size small` per object (arenas, "
+             f"Made by `make bench-fullframe` (`python -m bench.fullframe`), {measured}, on this machine's 2 cores. "
+             "Data: `synth all --size small` per object (arenas, "
              "cameras, 10% empty frames, 10% partly out of view in test_full; the mouse trained without mazes), para and seq of the "
              "fast preset without the roll-in ablation (mouse: para 6000 steps, seq 1000 per stage; fish and hand, to fit the session's "
              "CPU time: `--para-steps 3000 --seq-steps 500`). Detection: *geometric* is `infer.detect` alone; *proposals + verifier* "
