@@ -18,7 +18,7 @@ PACKAGE_DIR ?=
 SKEL   := $(if $(URDF),$(URDF),$(OBJECT))
 PKG    := $(if $(PACKAGE_DIR),--package-dir $(PACKAGE_DIR))
 
-.PHONY: setup test lint synth train eval track render demo paper-table bench bench-fk bench-synth bench-train bench-infer bench-fullframe clean
+.PHONY: setup test lint synth train eval detection track render demo paper-table bench bench-fk bench-synth bench-train bench-infer bench-fullframe clean
 
 setup: $(STAMP)
 
@@ -42,6 +42,21 @@ train: $(STAMP)
 
 eval: $(STAMP)
 	$(PY) -m infer eval --object $(SKEL) $(PKG) --preset $(PRESET)
+
+# Single-frame detection that says "absent" (built-in objects): full frames with and without the object,
+# the learned centre detector, then the verifier of its proposals for the object's para run; the estimator
+# (infer, track) finds both beside the run. About 15 minutes for the mouse on 2 cores.
+DETECT_FRAMES ?= 2000
+DETECT_STEPS ?= 6000
+VERIFIER_STEPS ?= 2000
+detection: $(STAMP)
+	@test -z "$(URDF)" || { echo "make detection: built-in objects only (OBJECT=mouse, fish or hand)"; exit 2; }; \
+	test -f runs/$(OBJECT)/para-fast/meta.json || { echo "make detection: no runs/$(OBJECT)/para-fast; train it first (make train METHOD=para)"; exit 2; }; \
+	for split in detect_train detect_val; do n=$(DETECT_FRAMES); test $$split = detect_val && n=$$(( $(DETECT_FRAMES) / 6 + 1 )); \
+	  $(PY) -m synth --object $(OBJECT) --split $$split --n $$n --out data/$(OBJECT)/$$split --workers $(WORKERS) --quiet \
+	    full_frame=true frames.absent=0.2 frames.partial=0.1 shard_size=50 || exit 1; done; \
+	$(PY) -m train.detector --object $(OBJECT) --data data --runs runs --steps $(DETECT_STEPS) --quiet && \
+	$(PY) -m train.verifier --run runs/$(OBJECT)/para-fast --detector runs/$(OBJECT)/detector-fast --data data --steps $(VERIFIER_STEPS) --quiet
 
 # The main job: a small data set (mouse, or URDF=...), baseline, para and seq (fast preset), the report, ONNX.
 demo: $(STAMP)
