@@ -108,27 +108,28 @@ def detection_times(run: Path, folders: list[Path], per_size: int = 15) -> dict[
     :meth:`PoseEstimator.detect` on up to ``per_size`` frames of that size from ``folders`` (after a
     warm-up on each)."""
     from infer.estimator import PoseEstimator, check_depth
-    from infer.fullframe_eval import frame_intrinsics
+    from infer.fullframe_eval import frame_intrinsics, frame_sizes
     from synth.shards import Split
 
     by_size: dict[str, list[tuple[Split, int]]] = {}
     for folder in folders:
         split = Split(folder)
-        for i in range(len(split)):
-            s = split[i]
-            by_size.setdefault(f"{s['full'].shape[1]}x{s['full'].shape[0]}", []).append((split, i))
+        idx = list(range(len(split)))
+        for i, (w, h) in zip(idx, frame_sizes(split, idx), strict=True):
+            by_size.setdefault(f"{w}x{h}", []).append((split, i))
+    frames = {size: [(check_depth(sp[i]["full"]), frame_intrinsics(sp, sp[i])) for sp, i in members[:per_size]]
+              for size, members in sorted(by_size.items())}  # read once, timed per detection
     out: dict[str, dict[str, float]] = {}
     for name, (detector, verifier) in DETECTIONS.items():
         est = PoseEstimator.load(run, detector=detector, verifier=verifier)
         if name != "geometric" and est.verifier is None:
             continue
         out[name] = {}
-        for size, idx in sorted(by_size.items()):
-            frames = [(check_depth(sp[i]["full"]), frame_intrinsics(sp, sp[i])) for sp, i in idx[:per_size]]
-            for d, k in frames:  # traced graphs' first calls
+        for size, some in frames.items():
+            for d, k in some:  # traced graphs' first calls
                 est.detect(d, k)
             ms = []
-            for d, k in frames:
+            for d, k in some:
                 t0 = time.perf_counter()
                 est.detect(d, k)
                 ms.append(1000 * (time.perf_counter() - t0))

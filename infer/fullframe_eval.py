@@ -35,6 +35,14 @@ def frame_intrinsics(split: Split, sample: dict[str, np.ndarray]) -> Intrinsics:
     return Intrinsics(cam["fx"], cam["fy"], cam["cx"], cam["cy"], cam["width"], cam["height"])
 
 
+def frame_sizes(split: Split, idx: list[int]) -> list[tuple[int, int]]:
+    """(width, height) of each sample's full frame, from its intrinsics: no frame is read."""
+    if "frame_intrinsics" not in split.keys:
+        cam = split.manifest["settings"]["camera"]
+        return [(int(cam["width"]), int(cam["height"]))] * len(idx)
+    return [(int(round(a[4])), int(round(a[5]))) for a in split.batch(idx, keys=("frame_intrinsics",))["frame_intrinsics"]]
+
+
 def backgrounds(split: Split, idx: list[int], mode: str) -> dict[int, np.ndarray | None]:
     """Per frame its background: none; the sample's own ("sample"); or the median of its sequence's
     frames ("sequence"): of those without the object when there are :data:`MIN_EMPTY`, else all."""
@@ -102,9 +110,9 @@ def evaluate_full_frames(est: PoseEstimator, folder: str | Path, modes: tuple[st
     out: dict[str, Any] = {"folder": str(folder), "frames": len(idx)}
     for mode in modes:
         bgs = backgrounds(split, idx, mode)
-        first = {}  # the first frame of each size: traced graphs' first calls are slow (a recording has one size)
-        for i in idx:
-            first.setdefault(split[i]["full"].shape, i)
+        first: dict[tuple[int, int], int] = {}  # the first frame of each size: traced graphs' first calls are slow
+        for i, size in zip(idx, frame_sizes(split, idx), strict=True):
+            first.setdefault(size, i)
         for i in first.values():
             for _ in range(warmup):
                 est.estimate(split[i]["full"], frame_intrinsics(split, split[i]), background=bgs[i])

@@ -422,9 +422,10 @@ class Tracker:
                 continue
             masks = None if self.masks is None else self.masks[i : i + 1]
             seen = float(self.confidence(frames[i : i + 1], r.keypoints[None], masks, r.center[None])[0])
-            vouched = ver is not None and (every or r.confidence >= ver.cfg.threshold)  # the object, where the foreground misses it
-            conf = max(seen, r.confidence) if ver is not None else seen
-            ok = vouched if ver is not None else seen >= self.s.min_confidence  # with a verifier, it decides
+            if ver is None:
+                ok, conf = seen >= self.s.min_confidence, seen
+            else:  # the verifier decides: its choice (front views), or its probability at the geometric estimate
+                ok, conf = every or r.confidence >= ver.cfg.threshold, max(seen, r.confidence)
             if ok and conf > out["confidence"][i]:
                 out["found"][i], out["source"][i], out["confidence"][i] = True, DETECTED, conf
                 out["keypoints_raw"][i], out["center"][i] = r.keypoints, r.center

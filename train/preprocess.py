@@ -113,7 +113,7 @@ def crop_normalized(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, 
     With a floor ``plane`` and ``max_height`` (mm), pixels higher above the floor than the object
     can be (cage walls, tank sides) become background: the network never sees a wall as a body."""
     box = cube_box(k, center_mm, cube_mm)
-    crop = crop_from_frame(depth_mm.astype(np.float32), k, box, out_px)
+    crop = crop_from_frame(np.asarray(depth_mm, np.float32), k, box, out_px)  # a float32 frame is not copied
     kc = crop_intrinsics(k, box, out_px)
     if plane is not None and max_height is not None:
         n, d = plane

@@ -180,3 +180,11 @@ def test_recentring_on_the_true_keypoints_gives_the_training_centre(runs: Path, 
     # own sensor noise), so a frame beside an arena wall or equipment can be ~20 mm off: 6 frames gave a
     # median of 5.8 mm with the lab arenas (3.4 with the plain cage walls before them)
     assert np.median(offsets) < 8.0, offsets
+
+
+def test_frame_sizes_are_the_frames_own_without_reading_them(tiny_data: Path) -> None:
+    from infer.fullframe_eval import frame_sizes
+
+    split = Split(tiny_data / "mouse" / "test_full")
+    idx = list(range(len(split)))
+    assert frame_sizes(split, idx) == [(split[i]["full"].shape[1], split[i]["full"].shape[0]) for i in idx]
