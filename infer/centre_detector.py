@@ -79,7 +79,7 @@ class CentreDetector:
         if key not in self._graphs and len(self._graphs) < MAX_GRAPHS:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # torch.jit's deprecation notices; the estimator traces alike
-                self._graphs[key] = torch.jit.optimize_for_inference(torch.jit.trace(self.model, (x,)))
+                self._graphs[key] = torch.jit.optimize_for_inference(torch.jit.trace(self.model, (x,), check_trace=False))
         return self._graphs.get(key, self.model)
 
     def moving(self, depth_mm: np.ndarray, background: np.ndarray, k: Intrinsics, gm: GridMap, shape: tuple[int, int]) -> torch.Tensor:

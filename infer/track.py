@@ -11,11 +11,17 @@ Per chunk of N frames (all steps batched or vectorised over the chunk):
    in the cube), with the floor plane fitted once per image cell on the background (a static camera);
 4. one network pass for the chunk, then ``recentre`` passes cropping around each estimate's
    keypoint centroid (as :meth:`PoseEstimator.estimate_batch`);
-5. confidence: the fraction of keypoints that project onto foreground at their own depth; where
-   that is low and the estimator has a verifier (:mod:`infer.verify`), the verifier's probability
-   that the cube holds the object (a fish too slow to leave the background); frames still weak
-   are estimated again by the estimator's per-frame detection, and stay not found unless that is
-   confident (or verified).
+5. confidence: the fraction of keypoints that project onto foreground at their own depth; with a
+   verifier (:mod:`infer.verify`), its probability that the cube holds the object where that is
+   low (a fish too slow to leave the background), and its veto where a confident blob is clutter;
+6. frames not found are estimated again at the last found frame's centre (one batch, kept where
+   the verifier vouches), then by the estimator's per-frame detection, and stay not found unless
+   that is confident (or verified).
+
+Without a foreground to follow (front views, where a hand stays put in front of a body in the
+background, or no background) and with a verifier, the centre is chained from frame to frame
+instead (a mean-shift step in the cube at the last centre), every estimate is verified, and the
+estimator's detection runs only where the verifier rejects one or the object is away.
 """
 
 from __future__ import annotations
@@ -40,6 +46,9 @@ from train.data import floor_of
 from train.preprocess import crop_normalized, floor_plane
 
 NOT_FOUND, TRACKED, DETECTED = 0, 1, 2
+CHAIN_WINDOW = 16  # chained centres (no foreground to follow): the first window's frames, doubled up to the chunk while
+# the verifier accepts every estimate (a batch of 128 runs seq twice as fast per frame), back to this after a rejection,
+# which redoes the window's frames after it
 
 
 @dataclass(frozen=True)
@@ -55,6 +64,7 @@ class TrackSettings:
     min_density: float = 0.35  # a blob's foreground over its pixels grown by one: speckle is sparse, a body is not
     max_jump: float = 0.5  # cubes: a blob farther than this from frame t-1's estimate is another object
     min_confidence: float = 0.5
+    veto: float = 0.1  # with a verifier: a foreground-confident estimate it gives less than this is not the object
     keep_confidence: float = 0.3  # a lone weaker frame inside a track is kept
     still_gap: int = 3  # frames: a still object is compared with its last found frame up to this far back
     min_run: int = 2  # frames: a shorter run of found frames between lost ones is dropped
@@ -212,33 +222,34 @@ class Tracker:
         plane = self.plane(depth, c)
         return crop_normalized(win, kw, c, self.cube, px, plane, None if plane is None else self.floor[1])[0]
 
-    def _padded(self, images: np.ndarray, centers: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-        """The batch padded to a multiple of the chunk size: one traced graph (and one set of
-        oneDNN kernels) serves every chunk."""
-        pad = -len(images) % self.s.chunk
+    def _padded(self, images: np.ndarray, centers: np.ndarray, multiple: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """The batch padded to a multiple of ``multiple`` (the chunk size, or a chained window's):
+        one traced graph (and one set of oneDNN kernels) serves every chunk."""
+        pad = -len(images) % multiple
         img = torch.from_numpy(np.concatenate([images, np.ones((pad, *images.shape[1:]), np.float32)]))[:, None]
         cen = torch.from_numpy(np.concatenate([centers, np.tile([[0, 0, 1000.0]], (pad, 1))]).astype(np.float32))
         return img, cen
 
-    def network(self, images: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    def network(self, images: np.ndarray, centers: np.ndarray, multiple: int) -> np.ndarray:
         """Crops (B, R, R) and centres (B, 3) mm -> keypoints (B, T, 3) mm."""
-        return self.est.predict_crops(*self._padded(images, centers))[: len(images)]
+        return self.est.predict_crops(*self._padded(images, centers, multiple))[: len(images)]
 
-    def para_twists(self, images: np.ndarray) -> np.ndarray:
+    def para_twists(self, images: np.ndarray, multiple: int) -> np.ndarray:
         """para's twists (B, T, 6) of crops (B, R, R): about the home frame's origin, translation in
         cube / 2 units (:meth:`train.models.Para.twists`)."""
-        img, _ = self._padded(images, np.zeros((len(images), 3)))
+        img, _ = self._padded(images, np.zeros((len(images), 3)), multiple)
         with torch.no_grad():
             return self.est.model.twists(img)[: len(images)].numpy()
 
     # -- confidence ----------------------------------------------------------------------------
-    def confidence(self, frames: np.ndarray, kps: np.ndarray, masks: np.ndarray | None = None,
-                   centers: np.ndarray | None = None) -> np.ndarray:
-        """(n,) fraction of each estimate's keypoints (n, T, 3) near which the object is seen at the
-        keypoint's depth (within ``conf_tol`` cubes): a pixel of a kept foreground blob (``masks``, the
-        strided clean foreground; 3x3 around it; or, in a top view, a pixel in the floor band above the
-        floor plane at ``centers``) or, without a background, any depth (5x5)."""
-        n, h, w = frames.shape
+    def confidence(self, frames: np.ndarray, idx: np.ndarray, kps: np.ndarray, centers: np.ndarray | None = None) -> np.ndarray:
+        """(n,) fraction of each estimate's keypoints (n, T, 3), of frames ``idx`` (n,) of the chunk,
+        near which the object is seen at the keypoint's depth (within ``conf_tol`` cubes): a pixel of a
+        kept foreground blob (the chunk's strided clean foreground; 3x3 around it; or, in a top view, a
+        pixel in the floor band above the floor plane at ``centers``) or, without a background, any
+        depth (5x5). Frames are indexed, not copied (a chunk of 1024x1024 frames is 256 MB)."""
+        masks = self.masks
+        n, (h, w) = len(idx), frames.shape[1:]
         uv = np.round(project(self.k, kps.astype(np.float64))).astype(int)  # (n, T, 2)
         inside = (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
         if masks is None:
@@ -249,23 +260,25 @@ class Tracker:
             uv = (uv // s) * s
         uu = np.clip(uv[..., 0, None, None] + off[None, :], 0, (w - 1) // step * step)  # (n, T, 1, m)
         vv = np.clip(uv[..., 1, None, None] + off[:, None], 0, (h - 1) // step * step)  # (n, T, m, 1)
-        rows = np.arange(n)[:, None, None, None]
+        rows = np.asarray(idx)[:, None, None, None]
         d = frames[rows, vv, uu].astype(np.float32)
         ok = (d > 0) & (np.abs(d - kps[..., 2, None, None]) < self.s.conf_tol * self.cube)
         if masks is not None:
             seen = masks[rows, vv // step, uu // step]
             if self.floor is not None and centers is not None:  # or in the floor band: a still body is in the background
-                seen |= self.in_band(frames, centers, uu, vv, d)
+                seen |= self.in_band(frames, idx, centers, uu, vv, d)
             ok &= seen
         return (ok.any((-1, -2)) & inside).mean(-1)
 
-    def in_band(self, frames: np.ndarray, centers: np.ndarray, uu: np.ndarray, vv: np.ndarray, d: np.ndarray) -> np.ndarray:
-        """Whether pixels (uu, vv) at depths ``d`` (n, T, m, m) of each frame lie in the floor band
-        above the floor plane at that frame's centre (n, 3): object, not floor (above it by more than
-        3 sigma of the image's typical noise; a pixel's own spread is wide where the object moved) and not wall top."""
+    def in_band(self, frames: np.ndarray, idx: np.ndarray, centers: np.ndarray, uu: np.ndarray, vv: np.ndarray,
+                d: np.ndarray) -> np.ndarray:
+        """Whether pixels (uu, vv) at depths ``d`` (n, T, m, m) of frames ``idx`` (n,) lie in the floor
+        band above the floor plane at that frame's centre (n, 3): object, not floor (above it by more
+        than 3 sigma of the image's typical noise; a pixel's own spread is wide where the object moved)
+        and not wall top."""
         out = np.zeros(d.shape, bool)
-        for i, c in enumerate(centers):
-            pl = self.plane(frames[i], c) if np.isfinite(c).all() else None
+        for i, (f, c) in enumerate(zip(idx, centers, strict=True)):
+            pl = self.plane(frames[f], c) if np.isfinite(c).all() else None
             if pl is None:
                 continue
             pts = back_project(self.k, uu[i].astype(np.float32), vv[i].astype(np.float32), d[i])
@@ -283,15 +296,11 @@ class Tracker:
             out["twists"] = np.full((n, t, 6), np.nan, np.float32)
         self.frame_planes.clear()
         self.verified = np.zeros(n, bool)  # per frame: the verifier said the estimate's cube holds the object
-        with self.timer("detect"):
-            guesses = self._guesses(frames)
-        idx = np.array([i for i, g in enumerate(guesses) if g is not None], int)
-        if len(idx):
-            self._estimate(frames, idx, np.stack([guesses[i] for i in idx]), out)
-        with self.timer("confidence"):
-            self._resolve_still(frames, out)
-        with self.timer("detect"):
-            self._redetect(frames, out)
+        self.still = np.zeros(n, bool)
+        if self.chained:
+            self._track_chained(frames, out)
+        else:
+            self._track_foreground(frames, out)
         self._bridge(out)
         self._drop_short_runs(out)
         out["keypoints_raw"][~out["found"]] = np.nan
@@ -303,11 +312,93 @@ class Tracker:
             self.center = out["keypoints_raw"][found[-1]].mean(0).astype(np.float64)
         return out
 
+    @property
+    def chained(self) -> bool:
+        """No foreground to follow (a front view: a hand stays put in front of a body, in the
+        background; or no background at all) but a verifier to vouch for each estimate: the centre
+        is followed from frame to frame (:meth:`_chain`), the verifier checks every estimate."""
+        return (self.bg is None or self.floor is None) and self.est.verifier is not None
+
+    def _chain(self, frames: np.ndarray, last: np.ndarray) -> np.ndarray:
+        """(n, 3) mm: per frame the object's centre of mass in the cube at the previous frame's
+        centre (``last`` for the first), as a mean-shift step follows a blob."""
+        out = []
+        for d in frames:
+            last = self.refine(d, last, iters=1)
+            out.append(last)
+        return np.stack(out)
+
+    def _track_chained(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
+        """In windows of :data:`CHAIN_WINDOW` frames: centres chained from the last found estimate,
+        one batched network pass, every estimate checked by the verifier (windows widen while it
+        accepts them all); at the first it rejects,
+        the estimator's detection, and the chain starts again from what it finds (or from the next
+        frame's detection while the object is away)."""
+        n, i, last, w = len(frames), 0, self.center, CHAIN_WINDOW
+        while i < n:
+            if not np.isfinite(last).all():
+                with self.timer("detect"):
+                    last = self._detect_at(frames, i, out)
+                i += 1
+                continue
+            idx = np.arange(i, min(i + w, n))
+            with self.timer("crop"):
+                guesses = self._chain(frames[i : idx[-1] + 1], last)
+            self._estimate(frames, idx, guesses, out, w)
+            bad = idx[~out["found"][idx]]
+            i = int(bad[0]) if len(bad) else int(idx[-1]) + 1  # frames after a rejected one are done again
+            last = np.full(3, np.nan) if len(bad) else out["keypoints_raw"][idx[-1]].mean(0).astype(np.float64)
+            w = CHAIN_WINDOW if len(bad) else min(2 * w, self.s.chunk)  # wider windows while the chain holds
+
+    def _detect_at(self, frames: np.ndarray, i: int, out: dict[str, np.ndarray]) -> np.ndarray:
+        """The estimator's detection and estimate for frame ``i`` into ``out``; its keypoints'
+        centroid (3,) mm, NaN when it found no object."""
+        r = self.est.estimate_batch([frames[i]], [self.k], background=self.bg)[0]
+        out["found"][i], out["source"][i] = r.found, DETECTED if r.found else NOT_FOUND
+        out["confidence"][i] = r.confidence if r.found else 0.0
+        out["keypoints_raw"][i] = r.keypoints if r.found else np.nan
+        out["center"][i] = r.center if r.found else np.nan
+        return r.keypoints.mean(0).astype(np.float64) if r.found else np.full(3, np.nan)
+
+    def _track_foreground(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
+        """Foreground blobs associated frame to frame, one batched estimate, then still frames
+        resolved and weak ones detected again."""
+        with self.timer("detect"):
+            guesses = self._guesses(frames)
+        idx = np.array([i for i, g in enumerate(guesses) if g is not None], int)
+        if len(idx):
+            self._estimate(frames, idx, np.stack([guesses[i] for i in idx]), out)
+        with self.timer("confidence"):
+            self._resolve_still(frames, out)
+        self._retry_at_last(frames, out)
+        with self.timer("detect"):
+            self._redetect(frames, out)
+
+    def _retry_at_last(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
+        """Frames not found, estimated again at the centre of the last found frame before them, in
+        one batch, and kept where the verifier vouches: a fish too slow to leave the background
+        stays where it was while clutter (ripples, a moving shadow) makes the blobs."""
+        if self.est.verifier is None:
+            return
+        miss = np.flatnonzero(~out["found"])
+        found = np.flatnonzero(out["found"])
+        before = np.searchsorted(found, miss) - 1  # the last found frame before each miss (-1: none in this chunk)
+        starts = np.array([out["keypoints_raw"][found[b]].mean(0) if b >= 0 else self.center for b in before]).reshape(-1, 3)
+        ok = np.isfinite(starts).all(1)
+        if not ok.any():
+            return
+        idx, scratch = miss[ok], {key: v.copy() for key, v in out.items()}
+        self._estimate(frames, idx, starts[ok].astype(np.float64), scratch, vouch_all=True)
+        keep = idx[self.verified[idx]]
+        for key in out:
+            out[key][keep] = scratch[key][keep]
+        out["source"][keep] = TRACKED
+
     def _guesses(self, frames: np.ndarray) -> list[np.ndarray | None]:
         """Per frame a first centre (3,) mm from the foreground blob chosen by the previous frame's
-        centre, else that centre when no blob is left (the object stopped), or None (no background:
-        left to :meth:`_redetect`)."""
-        if self.bg is None or self.floor is None:  # a front view: a hand stays put in front of a body, in the background
+        centre, else that centre when no blob is left (the object stopped), or None (no foreground
+        to follow: left to :meth:`_redetect`)."""
+        if self.bg is None or self.floor is None:  # left to _redetect
             self.still = np.zeros(len(frames), bool)
             return [None] * len(frames)
         masks = self.fg.masks(frames)
@@ -363,23 +454,27 @@ class Tracker:
             out["found"][i] = keep
             out["source"][i] = TRACKED if keep else NOT_FOUND
 
-    def _estimate(self, frames: np.ndarray, idx: np.ndarray, guesses: np.ndarray, out: dict[str, np.ndarray]) -> None:
-        """Crop, network and re-centring passes for frames ``idx`` (m,) from centres (m, 3)."""
+    def _estimate(self, frames: np.ndarray, idx: np.ndarray, guesses: np.ndarray, out: dict[str, np.ndarray],
+                  multiple: int | None = None, vouch_all: bool = False) -> None:
+        """Crop, network and re-centring passes for frames ``idx`` (m,) from centres (m, 3), the
+        batch padded to a multiple of ``multiple`` (default: the chunk size); ``vouch_all``: the
+        verifier checks every estimate, not only those the foreground says little of."""
+        multiple = multiple or self.s.chunk
         centers = guesses
         for p in range(1 + self.est.recentre):
             with self.timer("crop"):
                 centers = np.stack([self.refine(frames[i], c) for i, c in zip(idx, centers, strict=True)])
                 images = np.stack([self.crop(frames[i], c) for i, c in zip(idx, centers, strict=True)])
             with self.timer("network"):
-                kps = self.network(images, centers)
+                kps = self.network(images, centers, multiple)
             if p < self.est.recentre:
                 centers = kps.mean(1)
         with self.timer("confidence"):
-            conf = self.confidence(frames[idx], kps, None if self.masks is None else self.masks[idx], centers)
+            conf = self.confidence(frames, idx, kps, centers)
         with self.timer("verify"):
-            conf, verified = self.verify(frames, idx, centers, conf)
+            conf, verified = self.verify(frames, idx, centers, conf, vouch_all or self.chained)
         self.verified[idx] = verified
-        good = (conf >= self.s.min_confidence) | verified | self.still[idx]  # still frames: decided by _resolve_still
+        good = verified | self.still[idx] | ((conf >= self.s.min_confidence) & (not self.chained))  # still: by _resolve_still
         out["confidence"][idx] = conf
         out["center"][idx] = centers
         out["keypoints_raw"][idx] = kps  # those of frames not found end as NaN (track_chunk)
@@ -387,23 +482,25 @@ class Tracker:
         out["source"][idx[good]] = TRACKED
         if self.twists:
             with self.timer("network"):
-                out["twists"][idx] = self.para_twists(images)
+                out["twists"][idx] = self.para_twists(images, multiple)
 
-    def verify(self, frames: np.ndarray, idx: np.ndarray, centers: np.ndarray, conf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(confidence, verified) of estimates at ``centers`` (m, 3) of frames ``idx``: where the
-        foreground says little (a body that moved too slowly to leave the background, or sits in it)
-        and the estimator has a verifier (:mod:`infer.verify`), its probability that the cube holds
-        the object, verified when it clears the verifier's threshold."""
+    def verify(self, frames: np.ndarray, idx: np.ndarray, centers: np.ndarray, conf: np.ndarray,
+               vouch_all: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(confidence, verified) of estimates at ``centers`` (m, 3) of frames ``idx``, where the
+        estimator has a verifier (:mod:`infer.verify`) and its probability p that the cube holds the
+        object: verified when p clears the verifier's threshold; the confidence is p where the
+        foreground says little (a body too slow to leave the background, or ``vouch_all``), and
+        p too where the foreground says much but p is under ``veto`` (a blob of clutter)."""
         verified = np.zeros(len(idx), bool)
         ver = self.est.verifier
-        weak = np.flatnonzero(conf < self.s.min_confidence)
-        if ver is None or not len(weak):
+        if ver is None or not len(idx):
             return conf, verified
-        p = ver.probabilities_in([frames[idx[j]].astype(np.float32) for j in weak], self.k, centers[weak].astype(np.float64))
-        verified[weak] = p >= ver.cfg.threshold
-        conf = conf.copy()
-        conf[weak] = np.maximum(conf[weak], p)
-        return conf, verified
+        p = ver.probabilities_in([frames[i] for i in idx], self.k, centers.astype(np.float64))
+        if vouch_all:
+            return p, p >= ver.cfg.threshold
+        weak = conf < self.s.min_confidence
+        conf = np.where(weak, np.maximum(conf, p), np.where(p < self.s.veto, p, conf))
+        return conf, p >= ver.cfg.threshold
 
     def _redetect(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
         """The estimator's own detection for frames with a weak estimate (or all, without a
@@ -420,8 +517,7 @@ class Tracker:
         for i, r in zip(weak, res, strict=True):
             if not r.found:
                 continue
-            masks = None if self.masks is None else self.masks[i : i + 1]
-            seen = float(self.confidence(frames[i : i + 1], r.keypoints[None], masks, r.center[None])[0])
+            seen = float(self.confidence(frames, np.array([i]), r.keypoints[None], r.center[None])[0])
             if ver is None:
                 ok, conf = seen >= self.s.min_confidence, seen
             else:  # the verifier decides: its choice (front views), or its probability at the geometric estimate

@@ -105,7 +105,7 @@ class Verifier:
         if n not in self._graphs and len(self._graphs) < MAX_GRAPHS:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                self._graphs[n] = torch.jit.optimize_for_inference(torch.jit.trace(self.model, (x,)))
+                self._graphs[n] = torch.jit.optimize_for_inference(torch.jit.trace(self.model, (x,), check_trace=False))
         return self._graphs.get(n, self.model)
 
     def choose(self, depth_mm: np.ndarray, k: Intrinsics, refined: list[tuple[np.ndarray, Proposal]]) -> Detection:

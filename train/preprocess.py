@@ -113,7 +113,8 @@ def crop_normalized(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, 
     With a floor ``plane`` and ``max_height`` (mm), pixels higher above the floor than the object
     can be (cage walls, tank sides) become background: the network never sees a wall as a body."""
     box = cube_box(k, center_mm, cube_mm)
-    crop = crop_from_frame(np.asarray(depth_mm, np.float32), k, box, out_px)  # a float32 frame is not copied
+    frame = depth_mm if depth_mm.dtype in (np.uint16, np.float32) else np.asarray(depth_mm, np.float32)
+    crop = crop_from_frame(frame, k, box, out_px).astype(np.float32, copy=False)  # nearest: uint16 frames are not converted
     kc = crop_intrinsics(k, box, out_px)
     if plane is not None and max_height is not None:
         n, d = plane

@@ -12,12 +12,15 @@ import pytest
 from infer.__main__ import main
 from infer.estimator import PoseEstimator
 from infer.readers import open_recording
+from infer.readers.stack import write_stack
 from infer.readers.synthetic import SyntheticRecording, render_sequence, write_formats
 from infer.session import read_session
 from infer.track import TrackSettings, track, track_files
+from infer.verify import Verifier
 from synth.camera import Intrinsics
 from train.config import resolve
 from train.loop import train
+from train.verifier import VerifierConfig
 
 ABSENT = (12, 20)
 N = 32
@@ -175,18 +178,87 @@ class _Verifier:
         return np.array([float(np.linalg.norm(c - self.truth) < 20) for c in centres])
 
 
-def test_a_verifier_vouches_for_weak_estimates_only_where_it_sees_the_object(run: Path) -> None:
+def test_a_verifier_vouches_for_weak_estimates_and_vetoes_confident_clutter(run: Path) -> None:
     from infer.track import Tracker
 
     est = PoseEstimator.load(run)
     tr = Tracker(est, Intrinsics(285.15, 285.15, 160.0, 120.0, 320, 240), None, TrackSettings(chunk=8))
-    frames = np.zeros((4, 240, 320), np.uint16)
+    frames = np.zeros((5, 240, 320), np.uint16)
     truth = np.array([0.0, 0.0, 700.0])
-    centers = np.array([truth, truth + [5, 0, 0], truth + [100, 0, 0], truth])
-    conf = np.array([0.9, 0.1, 0.1, 0.0])
-    same, none = tr.verify(frames, np.arange(4), centers, conf)
+    centers = np.array([truth, truth + [5, 0, 0], truth + [100, 0, 0], truth, truth + [100, 0, 0]])
+    conf = np.array([0.9, 0.1, 0.1, 0.0, 0.9])
+    same, none = tr.verify(frames, np.arange(5), centers, conf)
     assert (same == conf).all() and not none.any()  # no verifier: the foreground's confidence stands
     est.verifier = _Verifier(truth)
-    got, verified = tr.verify(frames, np.arange(4), centers, conf)
-    assert verified.tolist() == [False, True, False, True]  # the strong frame needs no vouching; the far one is not it
-    np.testing.assert_allclose(got, [0.9, 1.0, 0.1, 1.0])
+    got, verified = tr.verify(frames, np.arange(5), centers, conf)
+    assert verified.tolist() == [True, True, False, True, False]
+    # weak frames take the verifier's word where it is higher; a confident blob it says is not the object is vetoed
+    np.testing.assert_allclose(got, [0.9, 1.0, 0.1, 1.0, 0.0])
+    got, _ = tr.verify(frames, np.arange(5), centers, conf, vouch_all=True)
+    np.testing.assert_allclose(got, [1.0, 1.0, 0.0, 1.0, 0.0])  # vouching for all: its word alone
+
+
+class _TruthVerifier(Verifier):
+    """The real verifier's choice and thresholds over a stub network: probability 1 where the cube's
+    centre lies within a quarter cube of the true keypoint centroid of the frame it is given."""
+
+    def __init__(self, rec: SyntheticRecording, cube_mm: float):
+        super().__init__(VerifierConfig(cube_mm=cube_mm, threshold=0.9, threshold_agreed=0.9), None)
+        self.cube = cube_mm
+        self.truth = {f.tobytes(): np.where(p, kp.mean(0), np.nan) for f, kp, p in zip(rec.frames, rec.keypoints, rec.present, strict=True)}
+
+    def probabilities_in(self, frames, k, centres) -> np.ndarray:
+        truth = [self.truth.get(np.asarray(f, np.uint16).tobytes(), np.full(3, np.nan)) for f in frames]
+        return np.array([float(np.linalg.norm(np.asarray(c) - t) < self.cube / 4) for c, t in zip(centres, truth, strict=True)])
+
+
+def test_without_a_foreground_the_centre_is_chained_and_detection_runs_only_to_find_the_object(seq, run: Path, tmp_path: Path,
+                                                                                               monkeypatch) -> None:
+    """No background (as in front views): with a verifier the tracker follows the centre from frame to frame and
+    detects only while the object is not found: at the start and through the absence, not in the 24 frames in view."""
+    rec, folder = seq
+    est = PoseEstimator.load(run)
+    est.verifier = _TruthVerifier(rec, est.cube_mm)
+    calls = []
+    detect_batch = est.estimate_batch
+    monkeypatch.setattr(est, "estimate_batch", lambda depths, *a, **kw: calls.append(len(depths)) or detect_batch(depths, *a, **kw))
+    res = track(open_recording(folder / "recording.npy"), est, rec.intrinsics, tmp_path, "s",
+                TrackSettings(chunk=8, background=False), progress=False)
+    data, _ = read_session(res["h5"])
+    np.testing.assert_array_equal(data["found"], rec.present)
+    detected = data["source"] == 2
+    assert detected.sum() == 2 and detected[0] and detected[ABSENT[1]], np.flatnonzero(detected)  # the first frame, the return
+    assert sum(calls) == 2 + (ABSENT[1] - ABSENT[0]), calls  # and each frame of the absence
+    err = np.linalg.norm(data["keypoints_raw"] - rec.keypoints, axis=-1).mean(-1)[rec.present]
+    per_frame = [est.estimate(f, rec.intrinsics) for f in rec.frames[rec.present]]
+    pf_err = np.mean([np.linalg.norm(e.keypoints - g, axis=-1).mean() for e, g in zip(per_frame, rec.keypoints[rec.present], strict=True)])
+    assert err.mean() < 1.25 * pf_err + 1.0, (err.mean(), pf_err)
+
+
+def test_a_still_object_is_kept_while_clutter_moves_elsewhere(seq, run: Path, tmp_path: Path) -> None:
+    """The mouse walks for 6 frames and then sits still for 14, while a box 50 mm tall slides along the top of the view
+    (the only foreground blob then): the verifier vetoes the box, and the mouse is estimated again where it sat."""
+    rec, _ = seq
+    order = np.concatenate([np.arange(6), np.full(14, 5)])
+    frames = rec.frames[order].copy()
+    floor = float(np.median(frames[0][frames[0] > 0]))
+    for t in range(6, 20):
+        frames[t, 10:40, 20 + 12 * t : 50 + 12 * t] = floor - 50
+    truth = rec.keypoints[order]
+    uv = rec.intrinsics.fx * truth[..., :2] / truth[..., 2:] + [rec.intrinsics.cx, rec.intrinsics.cy]
+    assert (uv[..., 1] > 60).all()  # the box never covers the mouse
+    est = PoseEstimator.load(run)
+    clip = SyntheticRecording(frames, truth, rec.timestamps[: len(order)], rec.intrinsics, np.ones(len(order), bool))
+    path = write_stack(tmp_path / "clutter.npy", frames)
+
+    def run_with(verifier):
+        est.verifier = verifier
+        out = track(open_recording(path), est, rec.intrinsics, tmp_path / str(verifier is None), "s", TrackSettings(chunk=8),
+                    progress=False)
+        data, _ = read_session(out["h5"])
+        return data["found"], np.linalg.norm(data["keypoints_raw"] - truth, axis=-1).mean(-1)
+
+    found, err = run_with(None)
+    assert (err[6:] > est.cube_mm / 2).all(), err.round(1)  # the foreground alone follows the box (150-165 mm off)
+    found, err = run_with(_TruthVerifier(clip, est.cube_mm))
+    assert found.all() and (err[6:] < est.cube_mm / 4).all(), (found.astype(int), err.round(1))
