@@ -212,9 +212,10 @@ def _track_figures(tracks, founds, truths, presents, jitter) -> dict[str, Any]:
             "jitter_mm_per_frame2": float(np.mean(jit)) if jit else None}
 
 
-def track_speed(est, seqs: list[dict[str, np.ndarray]], repeat: int, tmp: Path) -> dict[str, Any]:
+def track_speed(est, seqs: list[dict[str, np.ndarray]], repeat: int, tmp: Path, repeats: int = 3) -> dict[str, Any]:
     """``infer track``'s frames/s on the 640x480 (else the first) sequence repeated ``repeat`` times,
-    read from a .npy: decode, detection, crops, network, confidence and writes (no MP4), per stage."""
+    read from a .npy: decode, detection, crops, network, confidence and writes (no MP4), per stage;
+    the first run and the median of ``repeats`` more (this VM's speed drifts between runs)."""
     from infer.readers import open_recording
     from infer.readers.stack import write_stack
     from infer.track import TrackSettings, track
@@ -223,11 +224,16 @@ def track_speed(est, seqs: list[dict[str, np.ndarray]], repeat: int, tmp: Path) 
     s = next((q for q in seqs if q["frames"].shape[1:] == (480, 640)), seqs[0])
     frames = np.concatenate([s["frames"]] * repeat)
     path = write_stack(tmp / "speed.npy", frames)
-    t0 = time.perf_counter()
-    res = track(open_recording(path), est, Intrinsics.from_array(s["intrinsics"]), tmp / "speed", "speed", TrackSettings(), progress=False)
-    seconds = time.perf_counter() - t0
+    k = Intrinsics.from_array(s["intrinsics"])
+    runs = []
+    for run in range(1 + repeats):  # after the first: traced graphs, page cache and this VM's memory warm, as in a long session
+        t0 = time.perf_counter()
+        res = track(open_recording(path), est, k, tmp / f"speed-{run}", "speed", TrackSettings(), progress=False)
+        runs.append((time.perf_counter() - t0, res["seconds"]))
+    seconds, stages = sorted(runs[1:], key=lambda r: r[0])[repeats // 2]  # the median of the warm runs
     return {"frames": len(frames), "size": f"{frames.shape[2]}x{frames.shape[1]}", "fps": len(frames) / seconds,
-            "seconds_per_stage": res["seconds"]}
+            "fps_first_run": len(frames) / runs[0][0], "warm_runs": repeats, "present": float(s["present"].mean()),
+            "seconds_per_stage": stages}
 
 
 def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
@@ -313,9 +319,9 @@ def detection_time_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
 
 
 def speed_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
-    lines = ["| object | frames | size | infer track FPS (decode to written session) | its network alone, same run (FPS) "
-             "| where the time goes (s) |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| object | frames (object in view) | size | infer track FPS (decode to written session) | first run (FPS) "
+             "| its network alone, same run (FPS) | where the time goes (s) |",
+             "|---|---|---|---|---|---|---|"]
     for obj, res in all_res.items():
         t = res.get("seq", {}).get("tracking")
         if t:
@@ -323,7 +329,9 @@ def speed_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
             stages = ", ".join(f"{k} {v:.2f}" for k, v in sorted(sp["seconds_per_stage"].items(), key=lambda kv: -kv[1]))
             net = sp["seconds_per_stage"].get("network")
             net_fps = "-" if not net else f"{sp['frames'] / net:.0f}"
-            lines.append(f"| {obj} | {sp['frames']} | {sp['size']} | {sp['fps']:.0f} | {net_fps} | {stages} |")
+            first = f"{sp['fps_first_run']:.0f}" if "fps_first_run" in sp else "-"
+            view = f" ({sp['present']:.0%})" if "present" in sp else ""
+            lines.append(f"| {obj} | {sp['frames']}{view} | {sp['size']} | {sp['fps']:.0f} | {first} | {net_fps} | {stages} |")
     return lines
 
 
@@ -356,7 +364,11 @@ def markdown(all_res: dict[str, dict[str, Any]]) -> str:
              "### Single-frame detection time (median ms per frame, the cameras of test_full and the sequences, no background)", "",
              *detection_time_table(all_res), "",
              "### Tracking the sequences split against per-frame estimation (seq)", "", *tracking_table(all_res), "",
-             "### Speed of `infer track` (seq, one sequence repeated, from .npy)", "", *speed_table(all_res), "", END]
+             "### Speed of `infer track` (seq, one sequence repeated, from .npy)", "",
+             "The median of three more runs of the same recording in the same process: a long session's steady speed. The first run adds "
+             "its one-off set-up (graph tracing) and, on this VM, the first touch of memory pages; both columns include "
+             "the background, decoding and the writes. The object is out of view for the share of frames not in brackets, "
+             "where the tracker looks for it on every frame.", "", *speed_table(all_res), "", END]
     return "\n".join(lines)
 
 

@@ -37,7 +37,7 @@ import cv2
 import numpy as np
 import torch
 
-from infer.estimator import PoseEstimator
+from infer.estimator import PoseEstimator, training_plane
 from infer.foreground import Foreground, back_project, build_background
 from infer.readers import Recording
 from infer.session import SessionMeta, SessionWriter
@@ -49,6 +49,7 @@ NOT_FOUND, TRACKED, DETECTED = 0, 1, 2
 CHAIN_WINDOW = 16  # chained centres (no foreground to follow): the first window's frames, doubled up to the chunk while
 # the verifier accepts every estimate (a batch of 128 runs seq twice as fast per frame), back to this after a rejection,
 # which redoes the window's frames after it
+BACKFILL_BATCH = 4  # frames chained back from a detection are few (redetect_every - 1): a small padded batch
 
 
 @dataclass(frozen=True)
@@ -161,16 +162,16 @@ class Tracker:
         if self.floor is None:
             return None
         if self.bg is None:
-            return floor_plane(depth, self.k, c, self.cube)
+            return floor_plane(depth, self.k, c, self.cube, training_plane)
         u, v = project(self.k, c)
         key = (int(u // 32), int(v // 32))
         if key not in self.planes:
-            self.planes[key] = floor_plane(self.bg, self.k, c, self.cube)
+            self.planes[key] = floor_plane(self.bg, self.k, c, self.cube, training_plane)
         if self.planes[key] is not None:
             return self.planes[key]
         memo = (depth.__array_interface__["data"][0], key)  # the frame's own plane, once per frame and cell
         if memo not in self.frame_planes:
-            self.frame_planes[memo] = floor_plane(depth, self.k, c, self.cube)
+            self.frame_planes[memo] = floor_plane(depth, self.k, c, self.cube, training_plane)
         return self.frame_planes[memo]
 
     def refine(self, depth: np.ndarray, c: np.ndarray, iters: int = 2) -> np.ndarray:
@@ -334,21 +335,42 @@ class Tracker:
         accepts them all); at the first it rejects,
         the estimator's detection, and the chain starts again from what it finds (or from the next
         frame's detection while the object is away)."""
-        n, i, last, w = len(frames), 0, self.center, CHAIN_WINDOW
+        n, i, last, w, lost = len(frames), 0, self.center, CHAIN_WINDOW, 0
         while i < n:
-            if not np.isfinite(last).all():
-                with self.timer("detect"):
-                    last = self._detect_at(frames, i, out)
+            if not np.isfinite(last).all():  # lost: the estimator's detection on every redetect_every-th frame ...
+                if lost % self.s.redetect_every == 0:
+                    with self.timer("detect"):
+                        last = self._detect_at(frames, i, out)
+                    if np.isfinite(last).all() and lost:  # ... and, once found, the frames skipped before it
+                        self._backfill(frames, i, min(lost, self.s.redetect_every - 1), last, out)
+                lost = 0 if np.isfinite(last).all() else lost + 1
                 i += 1
                 continue
             idx = np.arange(i, min(i + w, n))
             with self.timer("crop"):
                 guesses = self._chain(frames[i : idx[-1] + 1], last)
+            with self.timer("verify"):  # the window ends before the first chained centre the verifier rejects
+                p = self.est.verifier.probabilities_in([frames[j] for j in idx], self.k, guesses)
+            cut = int(np.argmax(p < self.est.verifier.cfg.threshold)) if (p < self.est.verifier.cfg.threshold).any() else len(idx)
+            if cut == 0:
+                last = np.full(3, np.nan)
+                continue
+            idx, guesses = idx[:cut], guesses[:cut]
             self._estimate(frames, idx, guesses, out, w)
             bad = idx[~out["found"][idx]]
             i = int(bad[0]) if len(bad) else int(idx[-1]) + 1  # frames after a rejected one are done again
-            last = np.full(3, np.nan) if len(bad) else out["keypoints_raw"][idx[-1]].mean(0).astype(np.float64)
-            w = CHAIN_WINDOW if len(bad) else min(2 * w, self.s.chunk)  # wider windows while the chain holds
+            last = np.full(3, np.nan) if len(bad) or cut < len(p) else out["keypoints_raw"][idx[-1]].mean(0).astype(np.float64)
+            w = CHAIN_WINDOW if len(bad) or cut < len(p) else min(2 * w, self.s.chunk)  # wider while the chain holds
+
+    def _backfill(self, frames: np.ndarray, i: int, m: int, center: np.ndarray, out: dict[str, np.ndarray]) -> None:
+        """Frames i-m .. i-1, skipped while the object was away, chained backwards from frame i's
+        centre and kept where the verifier vouches (the object came back before it was detected)."""
+        idx = np.arange(i - 1, i - 1 - m, -1)
+        if not len(idx):
+            return
+        with self.timer("crop"):
+            guesses = self._chain(frames[idx], center)
+        self._estimate(frames, idx, guesses, out, BACKFILL_BATCH)
 
     def _detect_at(self, frames: np.ndarray, i: int, out: dict[str, np.ndarray]) -> np.ndarray:
         """The estimator's detection and estimate for frame ``i`` into ``out``; its keypoints'
@@ -375,12 +397,12 @@ class Tracker:
             self._redetect(frames, out)
 
     def _retry_at_last(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
-        """Frames not found, estimated again at the centre of the last found frame before them, in
+        """Frames not found (but for still ones), estimated again at the centre of the last found frame before them, in
         one batch, and kept where the verifier vouches: a fish too slow to leave the background
         stays where it was while clutter (ripples, a moving shadow) makes the blobs."""
         if self.est.verifier is None:
             return
-        miss = np.flatnonzero(~out["found"])
+        miss = np.flatnonzero(~out["found"] & ~self.still)  # a still frame's guess was the last centre already
         found = np.flatnonzero(out["found"])
         before = np.searchsorted(found, miss) - 1  # the last found frame before each miss (-1: none in this chunk)
         starts = np.array([out["keypoints_raw"][found[b]].mean(0) if b >= 0 else self.center for b in before]).reshape(-1, 3)

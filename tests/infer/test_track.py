@@ -215,7 +215,8 @@ class _TruthVerifier(Verifier):
 def test_without_a_foreground_the_centre_is_chained_and_detection_runs_only_to_find_the_object(seq, run: Path, tmp_path: Path,
                                                                                                monkeypatch) -> None:
     """No background (as in front views): with a verifier the tracker follows the centre from frame to frame and
-    detects only while the object is not found: at the start and through the absence, not in the 24 frames in view."""
+    detects only while the object is not found: at the start and on every 3rd frame of the absence (12-19), not in the
+    23 frames in view after the first. The mouse is back at frame 20 and detected at 21: 20 is chained back from 21."""
     rec, folder = seq
     est = PoseEstimator.load(run)
     est.verifier = _TruthVerifier(rec, est.cube_mm)
@@ -223,12 +224,11 @@ def test_without_a_foreground_the_centre_is_chained_and_detection_runs_only_to_f
     detect_batch = est.estimate_batch
     monkeypatch.setattr(est, "estimate_batch", lambda depths, *a, **kw: calls.append(len(depths)) or detect_batch(depths, *a, **kw))
     res = track(open_recording(folder / "recording.npy"), est, rec.intrinsics, tmp_path, "s",
-                TrackSettings(chunk=8, background=False), progress=False)
+                TrackSettings(chunk=32, background=False, redetect_every=3), progress=False)
     data, _ = read_session(res["h5"])
     np.testing.assert_array_equal(data["found"], rec.present)
-    detected = data["source"] == 2
-    assert detected.sum() == 2 and detected[0] and detected[ABSENT[1]], np.flatnonzero(detected)  # the first frame, the return
-    assert sum(calls) == 2 + (ABSENT[1] - ABSENT[0]), calls  # and each frame of the absence
+    assert np.flatnonzero(data["source"] == 2).tolist() == [0, ABSENT[1] + 1]  # the first frame, and the return
+    assert sum(calls) == 1 + len(range(ABSENT[0], ABSENT[1] + 2, 3)), calls  # frames 0, 12, 15, 18, 21
     err = np.linalg.norm(data["keypoints_raw"] - rec.keypoints, axis=-1).mean(-1)[rec.present]
     per_frame = [est.estimate(f, rec.intrinsics) for f in rec.frames[rec.present]]
     pf_err = np.mean([np.linalg.norm(e.keypoints - g, axis=-1).mean() for e, g in zip(per_frame, rec.keypoints[rec.present], strict=True)])
