@@ -143,3 +143,41 @@ def test_a_verifier_for_another_cube_is_refused(tmp_path: Path):
     save_json(tmp_path / "config.json", {**CFG.__dict__, "width": 8, "cube_mm": 50.0})
     with pytest.raises(ValueError, match="trained for a 50 mm cube, the pose run uses 150 mm"):
         Verifier.load(tmp_path, Target("top", CUBE, 0.0, REACH))
+
+
+class _AtVerifier(Verifier):
+    """The real choice and thresholds; probability 1 within a quarter cube of ``at``, else 0."""
+
+    def __init__(self, at: np.ndarray):
+        super().__init__(VerifierConfig(cube_mm=CUBE, threshold=0.9, threshold_agreed=0.5), None)
+        self.at = at
+
+    def probabilities_in(self, frames, k, centres) -> np.ndarray:
+        return np.array([float(np.linalg.norm(np.asarray(c) - self.at) < CUBE / 4) for c in centres])
+
+
+def test_the_strongest_peak_is_taken_at_once_when_verified_and_the_geometric_detector_runs_only_otherwise():
+    from types import SimpleNamespace
+
+    from infer.detect import Detection
+    from infer.estimator import PoseEstimator
+
+    wall, body, geometric_calls = np.array([100.0, 0, 700]), np.array([0.0, 0, 800]), []
+
+    def estimator(peaks, truth):
+        def geometric(d, k, background=None):
+            geometric_calls.append(1)
+            return Detection(body)
+
+        me = SimpleNamespace(centre=SimpleNamespace(peaks=lambda d, k, bg, top: peaks), verifier=_AtVerifier(truth),
+                             refine=lambda d, k, c: np.asarray(c, np.float64), geometric=geometric, cube_mm=CUBE)
+        me.refined = lambda d, k, props: PoseEstimator.refined(me, d, k, props)
+        return me
+
+    d, k = np.zeros((8, 8), np.float32), Intrinsics(10, 10, 4, 4, 8, 8)
+    got = PoseEstimator.verified_detection(estimator([(0.9, body), (0.5, wall)], body), d, k)
+    assert np.allclose(got.center, body) and got.score == 1.0 and not geometric_calls  # the body first: nothing else asked
+    got = PoseEstimator.verified_detection(estimator([(0.9, wall), (0.5, body)], body), d, k)
+    assert np.allclose(got.center, body) and len(geometric_calls) == 1  # a wall top first: every proposal weighed
+    got = PoseEstimator.verified_detection(estimator([(0.9, wall)], np.array([0.0, 500, 900])), d, k)
+    assert not got.found and len(geometric_calls) == 2 and "below the verifier's threshold" in got.reason
