@@ -206,22 +206,11 @@ class PoseEstimator:
         if not learned:
             return self.geometric(d, k, background)
         if self.verifier is not None:
-            return self.verified_detection(d, k, background)
+            props = proposals(d, k, self.centre, self.geometric(d, k, background), background, self.verifier.cfg.top)
+            return self.verifier.choose(d, k, self.refined(d, k, props))
         if self.centre is not None:
             return self.centre.detect(d, k, background)
         return self.geometric(d, k, background)
-
-    def verified_detection(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
-        """The verifier's choice among the proposals (:mod:`infer.verify`); the heatmap's strongest
-        peak is taken at once where the verifier clears it at its strict threshold (the geometric
-        detector and the other peaks, most of the time, skipped)."""
-        heat = proposals(d, k, self.centre, None, background, self.verifier.cfg.top) if self.centre is not None else []
-        if heat and (c := self.refine(d, k, heat[0].center)) is not None:
-            p = float(self.verifier.probabilities(d, k, [c])[0])
-            if p >= self.verifier.cfg.threshold:
-                return Detection(c, score=p)
-        props = heat + proposals(d, k, None, self.geometric(d, k, background))
-        return self.verifier.choose(d, k, self.refined(d, k, props))
 
     def geometric(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
         """The geometric detector (:mod:`infer.detect`) on a checked frame, with the background's
