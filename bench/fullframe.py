@@ -368,7 +368,7 @@ def markdown(all_res: dict[str, dict[str, Any]]) -> str:
              "The median of three more runs of the same recording in the same process: a long session's steady speed. The first run adds "
              "its one-off set-up (graph tracing) and, on this VM, the first touch of memory pages; both columns include "
              "the background, decoding and the writes. The object is out of view for the share of frames not in brackets, "
-             "where the tracker looks for it on every frame.", "", *speed_table(all_res), "", END]
+             "where the tracker looks for it on every 4th frame (its detection, 10-40 ms a frame).", "", *speed_table(all_res), "", END]
     return "\n".join(lines)
 
 
