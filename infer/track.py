@@ -320,13 +320,20 @@ class Tracker:
         is followed from frame to frame (:meth:`_chain`), the verifier checks every estimate."""
         return (self.bg is None or self.floor is None) and self.est.verifier is not None
 
-    def _chain(self, frames: np.ndarray, last: np.ndarray) -> np.ndarray:
-        """(n, 3) mm: per frame the object's centre of mass in the cube at the previous frame's
-        centre (``last`` for the first), as a mean-shift step follows a blob."""
+    def _chain(self, frames: np.ndarray, last: np.ndarray, before: np.ndarray | None) -> np.ndarray:
+        """(n, 3) mm: per frame the centre of mass of the object's points in the cube at the previous
+        frame's centre (``last`` for the first), a mean-shift step; in a front view, the previous
+        centre moved by how far that centre of mass moved since the previous frame (``before`` for
+        the first; None: a mean-shift step). The shift, as the nearest surface's centre of mass lies
+        down the forearm: a mean-shift chain slid 90 mm off the hand's keypoints in 16 frames. A top
+        view's floor band holds the body alone, whose centre of mass pulls the chain back to it."""
         out = []
         for d in frames:
-            last = self.refine(d, last, iters=1)
+            moved = self.refine(d, last, iters=1)
+            shift = self.floor is None and before is not None
+            last = last + moved - self.refine(before, last, iters=1) if shift else moved
             out.append(last)
+            before = d
         return np.stack(out)
 
     def _track_chained(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
@@ -348,7 +355,7 @@ class Tracker:
                 continue
             idx = np.arange(i, min(i + w, n))
             with self.timer("crop"):
-                guesses = self._chain(frames[i : idx[-1] + 1], last)
+                guesses = self._chain(frames[i : idx[-1] + 1], last, self._frame_before(frames, i, out))
             with self.timer("verify"):  # the window ends before the first chained centre the verifier rejects
                 p = self.est.verifier.probabilities_in([frames[j] for j in idx], self.k, guesses)
             cut = int(np.argmax(p < self.est.verifier.cfg.threshold)) if (p < self.est.verifier.cfg.threshold).any() else len(idx)
@@ -362,6 +369,13 @@ class Tracker:
             last = np.full(3, np.nan) if len(bad) or cut < len(p) else out["keypoints_raw"][idx[-1]].mean(0).astype(np.float64)
             w = CHAIN_WINDOW if len(bad) or cut < len(p) else min(2 * w, self.s.chunk)  # wider while the chain holds
 
+    def _frame_before(self, frames: np.ndarray, i: int, out: dict[str, np.ndarray]) -> np.ndarray | None:
+        """The frame before frame ``i`` when the object was found there (this chunk's, or the last
+        chunk's last), else None."""
+        if i > 0:
+            return frames[i - 1] if out["found"][i - 1] else None
+        return self.prev[0] if self.prev is not None and np.isfinite(self.prev[1]).all() else None
+
     def _backfill(self, frames: np.ndarray, i: int, m: int, center: np.ndarray, out: dict[str, np.ndarray]) -> None:
         """Frames i-m .. i-1, skipped while the object was away, chained backwards from frame i's
         centre and kept where the verifier vouches (the object came back before it was detected)."""
@@ -369,7 +383,7 @@ class Tracker:
         if not len(idx):
             return
         with self.timer("crop"):
-            guesses = self._chain(frames[idx], center)
+            guesses = self._chain(frames[idx], center, frames[i])
         self._estimate(frames, idx, guesses, out, BACKFILL_BATCH)
 
     def _detect_at(self, frames: np.ndarray, i: int, out: dict[str, np.ndarray]) -> np.ndarray:

@@ -262,3 +262,31 @@ def test_a_still_object_is_kept_while_clutter_moves_elsewhere(seq, run: Path, tm
     assert (err[6:] > est.cube_mm / 2).all(), err.round(1)  # the foreground alone follows the box (150-165 mm off)
     found, err = run_with(_TruthVerifier(clip, est.cube_mm))
     assert found.all() and (err[6:] < est.cube_mm / 4).all(), (found.astype(int), err.round(1))
+
+
+def test_a_front_view_chain_follows_the_hand_not_the_forearm_behind_it() -> None:
+    """A drawn front view: a hand (a disc 600 mm away) moving right 1 px a frame at the end of a forearm (a bar 5 mm
+    farther, to the left edge). The nearest surface's centre of mass in the cube lies down the forearm, so a
+    mean-shift chain slides along it; chaining the shift of that centre of mass stays with the hand."""
+    from types import SimpleNamespace
+
+    from infer.track import Tracker
+
+    k = Intrinsics(500.0, 500.0, 160.0, 120.0, 320, 240)
+    cfg = SimpleNamespace(gate_mm=0.0, floor_band=None, model_px=64)
+    est = SimpleNamespace(cube_mm=150.0, cfg=cfg, model=None, verifier=None)
+    v, u = np.mgrid[0:240, 0:320]
+    frames, centres = [], []
+    for t in range(20):
+        cu = 150 + t
+        d = np.zeros((240, 320), np.uint16)
+        d[(np.abs(v - 120) < 12) & (u < cu)] = 605  # the forearm
+        d[(u - cu) ** 2 + (v - 120) ** 2 < 20**2] = 600  # the hand
+        frames.append(d)
+        centres.append([(cu - k.cx) * 600 / k.fx, 0.0, 600.0])
+    frames, centres = np.stack(frames), np.array(centres)
+    front = Tracker(est, k, None, TrackSettings())
+    shifted = np.abs(front._chain(frames[1:], centres[0], frames[0])[:, 0] - centres[1:, 0])
+    meanshift = np.abs(front._chain(frames[1:], centres[0], None)[:, 0] - centres[1:, 0])
+    # mm off the hand's centre after 19 frames: 9.1 chained by shifts, 20.5 by mean-shift (11.5 after the first)
+    assert shifted.max() < 10 and (meanshift > 1.5 * shifted).all(), (shifted.round(1), meanshift.round(1))
