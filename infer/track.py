@@ -20,7 +20,7 @@ Per chunk of N frames (all steps batched or vectorised over the chunk):
 
 Without a foreground to follow (front views, where a hand stays put in front of a body in the
 background, or no background) and with a verifier, the centre is chained from frame to frame
-instead (a mean-shift step in the cube at the last centre), every estimate is verified, and the
+instead (by the shift of the object's centre of mass in the cube, :meth:`Tracker._chain`), every estimate is verified, and the
 estimator's detection runs only where the verifier rejects one or the object is away.
 """
 
