@@ -337,9 +337,9 @@ def speed_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
 
 def markdown(all_res: dict[str, dict[str, Any]]) -> str:
     any_res = next(iter(all_res.values()))
-    again = [f"{what} measured again {any_res[key]}, on the same runs and data." for key, what in
+    again = [f"{what} of the {obj} measured again {r[key]}, on the same runs and data." for key, what in
              (("tracking_measured", "Tracking (its two tables)"), ("timing_measured", "Detection times"))
-             if any_res.get(key)]
+             for obj, r in all_res.items() if r.get(key)]
     when = {(r.get("measured"), str(r.get("commit"))[:10]) for r in all_res.values()}
     measured = (f"measured {any_res.get('measured')} at commit `{str(any_res.get('commit'))[:10]}`" if len(when) == 1 else
                 "measured " + "; ".join(f"{o} {r.get('measured')} at `{str(r.get('commit'))[:10]}`" for o, r in all_res.items()))
