@@ -250,7 +250,7 @@ class Tracker:
         pixel in the floor band above the floor plane at ``centers``) or, without a background, any
         depth (5x5). Frames are indexed, not copied (a chunk of 1024x1024 frames is 256 MB)."""
         masks = self.masks
-        n, (h, w) = len(idx), frames.shape[1:]
+        h, w = frames.shape[1:]
         uv = np.round(project(self.k, kps.astype(np.float64))).astype(int)  # (n, T, 2)
         inside = (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
         if masks is None:
@@ -357,17 +357,18 @@ class Tracker:
             with self.timer("crop"):
                 guesses = self._chain(frames[i : idx[-1] + 1], last, self._frame_before(frames, i, out))
             with self.timer("verify"):  # the window ends before the first chained centre the verifier rejects
-                p = self.est.verifier.probabilities_in([frames[j] for j in idx], self.k, guesses)
-            cut = int(np.argmax(p < self.est.verifier.cfg.threshold)) if (p < self.est.verifier.cfg.threshold).any() else len(idx)
+                rejected = self.est.verifier.probabilities_in([frames[j] for j in idx], self.k, guesses) < self.est.verifier.cfg.threshold
+            cut = int(np.argmax(rejected)) if rejected.any() else len(idx)
             if cut == 0:
                 last = np.full(3, np.nan)
                 continue
             idx, guesses = idx[:cut], guesses[:cut]
             self._estimate(frames, idx, guesses, out, w)
             bad = idx[~out["found"][idx]]
+            broke = len(bad) > 0 or rejected.any()
             i = int(bad[0]) if len(bad) else int(idx[-1]) + 1  # frames after a rejected one are done again
-            last = np.full(3, np.nan) if len(bad) or cut < len(p) else out["keypoints_raw"][idx[-1]].mean(0).astype(np.float64)
-            w = CHAIN_WINDOW if len(bad) or cut < len(p) else min(2 * w, self.s.chunk)  # wider while the chain holds
+            last = np.full(3, np.nan) if broke else out["keypoints_raw"][idx[-1]].mean(0).astype(np.float64)
+            w = CHAIN_WINDOW if broke else min(2 * w, self.s.chunk)  # wider while the chain holds
 
     def _frame_before(self, frames: np.ndarray, i: int, out: dict[str, np.ndarray]) -> np.ndarray | None:
         """The frame before frame ``i`` when the object was found there (this chunk's, or the last
@@ -435,11 +436,9 @@ class Tracker:
         centre, else that centre when no blob is left (the object stopped), or None (no foreground
         to follow: left to :meth:`_redetect`)."""
         if self.bg is None or self.floor is None:  # left to _redetect
-            self.still = np.zeros(len(frames), bool)
             return [None] * len(frames)
         masks = self.fg.masks(frames)
-        last, out = self.center, []
-        self.still = np.zeros(len(frames), bool)
+        last, out = self.center, []  # self.still: reset by track_chunk
         for i, (d, m) in enumerate(zip(frames, masks, strict=True)):
             labels, keep = self.fg.blobs(d, m)
             masks[i] = self.fg.clean(labels, keep)
