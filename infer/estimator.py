@@ -27,7 +27,7 @@ from train.data import floor_of
 from train.preprocess import denormalize_joints, object_crop, refine_center
 from train.run import load_model
 
-MAX_GRAPHS = 8  # traced input shapes kept per estimator; other shapes run eagerly
+MAX_GRAPHS = 12  # traced input shapes kept per estimator (the tracker pads batches to powers of two); other shapes run eagerly
 # Full frames: after the first estimate, crop again around its keypoint centroid (training crops are
 # centred on the true one) and estimate again. The detected centre of a hand is pulled towards the
 # forearm (median 40 mm off): test_full mean, para, 100 frames, 0 -> 1 pass: hand 49.4 -> 21.8 mm,

@@ -49,7 +49,13 @@ NOT_FOUND, TRACKED, DETECTED = 0, 1, 2
 CHAIN_WINDOW = 16  # chained centres (no foreground to follow): the first window's frames, doubled up to the chunk while
 # the verifier accepts every estimate (a batch of 128 runs seq twice as fast per frame), back to this after a rejection,
 # which redoes the window's frames after it
-BACKFILL_BATCH = 4  # frames chained back from a detection are few (redetect_every - 1): a small padded batch
+
+
+def padded_size(n: int, chunk: int) -> int:
+    """The batch size ``n`` frames are padded to: the next power of two, at most the chunk's size.
+    A few traced graphs (and their oneDNN kernels) serve every batch, and padding costs under 2x:
+    padded to the window's 32, the hand's typical window of 7 frames cost 4.6x its own."""
+    return max(n, min(1 << max(n - 1, 0).bit_length(), chunk))
 
 
 @dataclass(frozen=True)
@@ -223,22 +229,21 @@ class Tracker:
         plane = self.plane(depth, c)
         return crop_normalized(win, kw, c, self.cube, px, plane, None if plane is None else self.floor[1])[0]
 
-    def _padded(self, images: np.ndarray, centers: np.ndarray, multiple: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """The batch padded to a multiple of ``multiple`` (the chunk size, or a chained window's):
-        one traced graph (and one set of oneDNN kernels) serves every chunk."""
-        pad = -len(images) % multiple
+    def _padded(self, images: np.ndarray, centers: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """The batch padded to :func:`padded_size`."""
+        pad = padded_size(len(images), self.s.chunk) - len(images)
         img = torch.from_numpy(np.concatenate([images, np.ones((pad, *images.shape[1:]), np.float32)]))[:, None]
         cen = torch.from_numpy(np.concatenate([centers, np.tile([[0, 0, 1000.0]], (pad, 1))]).astype(np.float32))
         return img, cen
 
-    def network(self, images: np.ndarray, centers: np.ndarray, multiple: int) -> np.ndarray:
+    def network(self, images: np.ndarray, centers: np.ndarray) -> np.ndarray:
         """Crops (B, R, R) and centres (B, 3) mm -> keypoints (B, T, 3) mm."""
-        return self.est.predict_crops(*self._padded(images, centers, multiple))[: len(images)]
+        return self.est.predict_crops(*self._padded(images, centers))[: len(images)]
 
-    def para_twists(self, images: np.ndarray, multiple: int) -> np.ndarray:
+    def para_twists(self, images: np.ndarray) -> np.ndarray:
         """para's twists (B, T, 6) of crops (B, R, R): about the home frame's origin, translation in
         cube / 2 units (:meth:`train.models.Para.twists`)."""
-        img, _ = self._padded(images, np.zeros((len(images), 3)), multiple)
+        img, _ = self._padded(images, np.zeros((len(images), 3)))
         with torch.no_grad():
             return self.est.model.twists(img)[: len(images)].numpy()
 
@@ -363,7 +368,7 @@ class Tracker:
                 last = np.full(3, np.nan)
                 continue
             idx, guesses = idx[:cut], guesses[:cut]
-            self._estimate(frames, idx, guesses, out, w)
+            self._estimate(frames, idx, guesses, out)
             bad = idx[~out["found"][idx]]
             broke = len(bad) > 0 or rejected.any()
             i = int(bad[0]) if len(bad) else int(idx[-1]) + 1  # frames after a rejected one are done again
@@ -385,7 +390,7 @@ class Tracker:
             return
         with self.timer("crop"):
             guesses = self._chain(frames[idx], center, frames[i])
-        self._estimate(frames, idx, guesses, out, BACKFILL_BATCH)
+        self._estimate(frames, idx, guesses, out)
 
     def _detect_at(self, frames: np.ndarray, i: int, out: dict[str, np.ndarray]) -> np.ndarray:
         """The estimator's detection and estimate for frame ``i`` into ``out``; its keypoints'
@@ -490,18 +495,16 @@ class Tracker:
             out["source"][i] = TRACKED if keep else NOT_FOUND
 
     def _estimate(self, frames: np.ndarray, idx: np.ndarray, guesses: np.ndarray, out: dict[str, np.ndarray],
-                  multiple: int | None = None, vouch_all: bool = False) -> None:
-        """Crop, network and re-centring passes for frames ``idx`` (m,) from centres (m, 3), the
-        batch padded to a multiple of ``multiple`` (default: the chunk size); ``vouch_all``: the
-        verifier checks every estimate, not only those the foreground says little of."""
-        multiple = multiple or self.s.chunk
+                  vouch_all: bool = False) -> None:
+        """Crop, network and re-centring passes for frames ``idx`` (m,) from centres (m, 3);
+        ``vouch_all``: the verifier checks every estimate, not only those the foreground says little of."""
         centers = guesses
         for p in range(1 + self.est.recentre):
             with self.timer("crop"):
                 centers = np.stack([self.refine(frames[i], c) for i, c in zip(idx, centers, strict=True)])
                 images = np.stack([self.crop(frames[i], c) for i, c in zip(idx, centers, strict=True)])
             with self.timer("network"):
-                kps = self.network(images, centers, multiple)
+                kps = self.network(images, centers)
             if p < self.est.recentre:
                 centers = kps.mean(1)
         with self.timer("confidence"):
@@ -517,7 +520,7 @@ class Tracker:
         out["source"][idx[good]] = TRACKED
         if self.twists:
             with self.timer("network"):
-                out["twists"][idx] = self.para_twists(images, multiple)
+                out["twists"][idx] = self.para_twists(images)
 
     def verify(self, frames: np.ndarray, idx: np.ndarray, centers: np.ndarray, conf: np.ndarray,
                vouch_all: bool = False) -> tuple[np.ndarray, np.ndarray]:

@@ -16,21 +16,6 @@ import numpy as np
 from synth.camera import Intrinsics, crop_from_frame, crop_intrinsics, cube_box
 
 
-def _window(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float):
-    """The cube's image square: (depth window, u0, v0), clipped to the image."""
-    box = cube_box(k, center_mm, cube_mm)
-    h, w = depth_mm.shape
-    u0, v0 = max(int(np.floor(box.u0)), 0), max(int(np.floor(box.v0)), 0)
-    u1, v1 = min(int(np.ceil(box.u0 + box.size)), w), min(int(np.ceil(box.v0 + box.size)), h)
-    return depth_mm[v0:max(v1, v0), u0:max(u1, u0)].astype(np.float64), u0, v0
-
-
-def _points(win: np.ndarray, keep: np.ndarray, k: Intrinsics, u0: int, v0: int) -> np.ndarray:
-    v, u = np.nonzero(keep)
-    z = win[v, u]
-    return np.stack([(u + u0 - k.cx) * z / k.fx, (v + v0 - k.cy) * z / k.fy, z], 1)
-
-
 def fit_plane(points: np.ndarray, rng: np.random.Generator, iters: int = 64, tol: float = 4.0) -> tuple[np.ndarray, float]:
     """RANSAC plane (unit normal n, offset d with n.x = d) through most of ``points`` (N, 3) mm,
     the normal pointing to the camera (n_z < 0)."""
@@ -49,14 +34,39 @@ def fit_plane(points: np.ndarray, rng: np.random.Generator, iters: int = 64, tol
     return best_n, best_d
 
 
+def _ball_bounds(k: Intrinsics, center_mm: np.ndarray, radius: float) -> tuple[int, int, int, int] | None:
+    """Pixel bounds [u0, u1) x [v0, v1) that hold every ray through the ball of ``radius`` around
+    ``center_mm`` (x/z and y/z over the ball's bounding box peak at its corners); None when the
+    ball reaches the camera."""
+    x, y, z = (float(v) for v in center_mm)
+    if z - radius <= 0:
+        return None
+    zs = (z - radius, z + radius)
+    us = [k.fx * (x + a) / b + k.cx for a in (-radius, radius) for b in zs]
+    vs = [k.fy * (y + a) / b + k.cy for a in (-radius, radius) for b in zs]
+    return int(np.floor(min(us))), int(np.ceil(max(us))) + 1, int(np.floor(min(vs))), int(np.ceil(max(vs))) + 1
+
+
 def _ball_points(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cube_mm: float) -> np.ndarray:
-    """Camera-frame points (N, 3) mm of the cube's pixels within cube/3 of its centre (less forearm, fewer walls)."""
-    win, u0, v0 = _window(depth_mm, k, center_mm, cube_mm)
-    inside = (win > 0) & (np.abs(win - center_mm[2]) < cube_mm / 2)
-    if inside.sum() < 10:
+    """Camera-frame points (N, 3) mm of the cube's pixels within cube/3 of its centre (less forearm, fewer walls),
+    in the cube window's row order; only the window's part that the ball can project to is read
+    (a third of a fish's 430 x 430 px window at 1024 x 1024, the same points)."""
+    box = cube_box(k, center_mm, cube_mm)
+    h, w = depth_mm.shape
+    u0, v0 = max(int(np.floor(box.u0)), 0), max(int(np.floor(box.v0)), 0)
+    u1, v1 = min(int(np.ceil(box.u0 + box.size)), w), min(int(np.ceil(box.v0 + box.size)), h)
+    ball = _ball_bounds(k, center_mm, cube_mm / 3)
+    if ball is not None:
+        u0, u1, v0, v1 = max(u0, ball[0]), min(u1, ball[1]), max(v0, ball[2]), min(v1, ball[3])
+    win = depth_mm[v0:max(v1, v0), u0:max(u1, u0)].astype(np.float64)
+    r = cube_mm / 3
+    v, u = np.nonzero((win > 0) & (np.abs(win - center_mm[2]) < r))  # the ball's depth range, within the cube's
+    if len(v) < 10:
         return np.zeros((0, 3))
-    pts = _points(win, inside, k, u0, v0)
-    return pts[np.linalg.norm(pts - center_mm, axis=1) < cube_mm / 3]
+    z = win[v, u]
+    x, y = (u + u0 - k.cx) * z / k.fx, (v + v0 - k.cy) * z / k.fy
+    ball = (x - center_mm[0]) ** 2 + (y - center_mm[1]) ** 2 + (z - center_mm[2]) ** 2 < r * r
+    return np.stack([x[ball], y[ball], z[ball]], 1)
 
 
 def _dominant_plane(pts: np.ndarray) -> tuple[np.ndarray, float]:

@@ -40,3 +40,36 @@ def test_walls_above_the_band_become_background_and_the_animal_stays() -> None:
     assert (img[animal_px] < 0).all()  # nearer than the centre: kept
     plain = object_crop(depth, k, center, 150.0, 64, None)
     assert (plain[wall_px] < 1).mean() > 0.9  # without a floor band the wall is in the input
+
+
+def test_ball_points_read_only_the_balls_pixels_and_find_all_of_them() -> None:
+    """The cube's points within cube/3 of its centre, from the part of the window the ball projects
+    to: the same points in the same order as from the whole window (the oracle below), for centres
+    near the image edge, off axis and near the camera (fish: fx 2400 at 280 mm)."""
+    from synth.camera import cube_box
+    from train.preprocess import _ball_points
+
+    def whole_window(depth: np.ndarray, k: Intrinsics, c: np.ndarray, cube: float) -> np.ndarray:
+        box = cube_box(k, c, cube)
+        u0, v0 = max(int(np.floor(box.u0)), 0), max(int(np.floor(box.v0)), 0)
+        u1, v1 = min(int(np.ceil(box.u0 + box.size)), k.width), min(int(np.ceil(box.v0 + box.size)), k.height)
+        win = depth[v0:v1, u0:u1].astype(np.float64)
+        v, u = np.nonzero((win > 0) & (np.abs(win - c[2]) < cube / 2))
+        z = win[v, u]
+        pts = np.stack([(u + u0 - k.cx) * z / k.fx, (v + v0 - k.cy) * z / k.fy, z], 1)
+        return pts[np.linalg.norm(pts - c, axis=1) < cube / 3]
+
+    rng = np.random.default_rng(3)
+    checked = 0
+    for k, cube, z0 in ((Intrinsics(2400.0, 2400.0, 512.0, 512.0, 1024, 1024), 50.0, 280.0),
+                        (Intrinsics(570.3, 570.3, 320.0, 240.0, 640, 480), 120.0, 700.0)):
+        for _ in range(20):
+            depth = (z0 + rng.normal(0, cube / 4, (k.height, k.width))).astype(np.float32)
+            depth[rng.random(depth.shape) < 0.1] = 0
+            uv = rng.uniform([-0.05 * k.width, -0.05 * k.height], [1.05 * k.width, 1.05 * k.height])
+            z = z0 + rng.uniform(-cube / 3, cube / 3)
+            c = np.array([(uv[0] - k.cx) * z / k.fx, (uv[1] - k.cy) * z / k.fy, z])
+            want, got = whole_window(depth, k, c, cube), _ball_points(depth, k, c, cube)
+            assert got.shape == want.shape and np.array_equal(got, want)
+            checked += len(want) > 0
+    assert checked >= 30  # most centres have points (the rest are off the image)
