@@ -37,6 +37,11 @@ DETECT_FRAMES = {"mouse": (2000, 300, 11), "fish": (1500, 200, 21), "hand": (150
 VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
+# a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
+# motion; (camera, chance of a stretch without the object): the mouse and the fish cannot leave their arena and
+# tank, the hand leaves the RealSense's view for a while
+RECORDING_FRAMES = 600
+RECORDINGS = {"mouse": ("primesense", 0.0), "fish": (None, 0.0), "hand": ("realsense-d435-640x480", 1.0)}
 DETECTION_LABELS = {"geometric": "geometric", "verified": "proposals + verifier"}
 
 
@@ -54,7 +59,16 @@ def plan(obj: str, size: str, data: Path, runs: Path, workers: int, seq_steps: i
     steps += [Step(f"{obj}: train {m}", ["-m", "train", "--object", obj, "--method", m, "--preset", "fast", "--quiet", *where,
                                          *FAST, *([f"seq.steps={seq_steps}"] if m == "seq" else []),
                                          *([f"steps={para_steps}"] if para_steps else [])]) for m in ("para", "seq")]
-    return steps + detection_steps(obj, data, runs, workers, kinds)
+    return steps + detection_steps(obj, data, runs, workers, kinds) + [recording_step(obj, data, kinds)]
+
+
+def recording_step(obj: str, data: Path, kinds: list[str]) -> Step:
+    """One continuous recording (:data:`RECORDINGS`): a single shard, so a single render process."""
+    camera, absent = RECORDINGS[obj]
+    return Step(f"{obj}: synth recording", ["-m", "synth", "--object", obj, "--split", "recording", "--n", str(RECORDING_FRAMES),
+                                            "--out", str(data / obj / "recording"), "--workers", "1", "--quiet", "--seed", "7",
+                                            f"sequence.frames={RECORDING_FRAMES}", f"shard_size={RECORDING_FRAMES}",
+                                            f"sequence.absent={absent}", *([f"frames.cameras=[{camera}]"] if camera else []), *kinds])
 
 
 def detection_steps(obj: str, data: Path, runs: Path, workers: int, kinds: list[str]) -> list[Step]:
@@ -254,6 +268,8 @@ def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
             entry["tracking"] = tracking(run, root / "sequences", crop["keypoints"])
             if (runs / obj / "verifier-fast").is_dir():  # the same without the learned detection, for comparison
                 entry["tracking_geometric"] = tracking(run, root / "sequences", crop["keypoints"], repeat=0, detection="geometric")
+            if (root / "recording").is_dir():
+                entry["recording"] = tracking(run, root / "recording", crop["keypoints"], repeat=1)
         res[method] = entry
     return res
 
@@ -288,17 +304,19 @@ def full_frame_table(all_res: dict[str, dict[str, Any]], key: str) -> list[str]:
     return lines
 
 
-def tracking_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
+def tracking_table(all_res: dict[str, dict[str, Any]], keys: tuple[str, ...] = ("tracking_geometric", "tracking")) -> list[str]:
+    """Per object, tracked (raw and smoothed) against per-frame estimation, from the seq entries ``keys``."""
     lines = ["| object | frames (with object) | detection | estimate | found | reported while absent | mean over found (mm) | "
              "jitter (mm/frame^2) |", "|---|---|---|---|---|---|---|---|"]
     names = {"per_frame": "per frame (detect every frame)", "tracked_raw": "tracked, raw", "tracked_savgol": "tracked, Savitzky-Golay",
              "tracked_one_euro": "tracked, One-Euro (causal)"}
     for obj, res in all_res.items():
         seq = res.get("seq", {})
-        for key, det in (("tracking_geometric", "geometric"), ("tracking", "verified" if "tracking_geometric" in seq else "geometric")):
+        for key in keys:
             t = seq.get(key)
             if not t:
                 continue
+            det = "geometric" if key == "tracking_geometric" or "tracking_geometric" not in seq else "verified"
             for name, label in names.items():
                 r = t[name]
                 lines.append(f"| {obj} | {t['frames']} ({t['frames_with_object']}) | {DETECTION_LABELS[det]} | {label} | "
@@ -319,19 +337,21 @@ def detection_time_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
 
 
 def speed_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
-    lines = ["| object | frames (object in view) | size | infer track FPS (decode to written session) | first run (FPS) "
+    lines = ["| object | recording | frames (object in view) | size | infer track FPS (decode to written session) | first run (FPS) "
              "| its network alone, same run (FPS) | where the time goes (s) |",
-             "|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|"]
     for obj, res in all_res.items():
-        t = res.get("seq", {}).get("tracking")
-        if t:
+        for key, label in (("tracking", "a 32-frame sequence repeated"), ("recording", "one continuous recording")):
+            t = res.get("seq", {}).get(key)
+            if not t or not t.get("speed"):
+                continue
             sp = t["speed"]
             stages = ", ".join(f"{k} {v:.2f}" for k, v in sorted(sp["seconds_per_stage"].items(), key=lambda kv: -kv[1]))
             net = sp["seconds_per_stage"].get("network")
             net_fps = "-" if not net else f"{sp['frames'] / net:.0f}"
             first = f"{sp['fps_first_run']:.0f}" if "fps_first_run" in sp else "-"
             view = f" ({sp['present']:.0%})" if "present" in sp else ""
-            lines.append(f"| {obj} | {sp['frames']}{view} | {sp['size']} | {sp['fps']:.0f} | {first} | {net_fps} | {stages} |")
+            lines.append(f"| {obj} | {label} | {sp['frames']}{view} | {sp['size']} | {sp['fps']:.0f} | {first} | {net_fps} | {stages} |")
     return lines
 
 
@@ -364,11 +384,17 @@ def markdown(all_res: dict[str, dict[str, Any]]) -> str:
              "### Single-frame detection time (median ms per frame, the cameras of test_full and the sequences, no background)", "",
              *detection_time_table(all_res), "",
              "### Tracking the sequences split against per-frame estimation (seq)", "", *tracking_table(all_res), "",
-             "### Speed of `infer track` (seq, one sequence repeated, from .npy)", "",
+             f"### Tracking one continuous recording ({RECORDING_FRAMES} frames, 20 s at 30 fps: one arena and camera)", "",
+             "`synth --split recording` (`bench.fullframe.RECORDINGS`): the mouse in an arena at 640x480 (PrimeSense), the fish in "
+             "its tank (1024x1024), the hand before a RealSense at 640x480, out of view for one stretch.", "",
+             *tracking_table(all_res, ("recording",)), "",
+             "### Speed of `infer track` (seq, from .npy)", "",
              "The median of three more runs of the same recording in the same process: a long session's steady speed. The first run adds "
              "its one-off set-up (graph tracing) and, on this VM, the first touch of memory pages; both columns include "
              "the background, decoding and the writes. The object is out of view for the share of frames not in brackets, "
-             "where the tracker looks for it on every 4th frame (its detection, 10-40 ms a frame).", "", *speed_table(all_res), "", END]
+             "where the tracker looks for it on every 4th frame (its detection, 10-40 ms a frame). The repeated sequence jumps "
+             "at each repeat (a new start, lost and found again); the continuous recording moves as a real one does.", "",
+             *speed_table(all_res), "", END]
     return "\n".join(lines)
 
 
@@ -404,7 +430,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     done = load_done(args.results) if args.resume else {}
     for obj in args.objects:
         steps = plan(obj, args.size, args.data, args.runs, args.workers, args.seq_steps, args.para_steps)
-        for step in [] if args.measure_only or args.tracking_only or args.timing_only else steps:
+        if args.measure_only or args.timing_only:
+            steps = []
+        elif args.tracking_only:  # the recording is tracking's data
+            steps = [s for s in steps if s.name.endswith("synth recording") and not (args.data / obj / "recording").is_dir()]
+        for step in steps:
             old = done.get(step.name)
             if old is not None and old.argv == step.argv:
                 print(f"== {step.name}: done by the invocation of {old.started} ({old.seconds:.0f} s)", flush=True)
@@ -422,7 +452,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             continue
         if args.tracking_only:
             res = json.loads((args.results / f"{obj}.json").read_text())
-            res["seq"]["tracking"] = tracking(args.runs / obj / "seq-fast", args.data / obj / "sequences", res["seq"]["crop"]["keypoints"])
+            run, kps = args.runs / obj / "seq-fast", res["seq"]["crop"]["keypoints"]
+            res["seq"]["tracking"] = tracking(run, args.data / obj / "sequences", kps)
+            if (args.data / obj / "recording").is_dir():
+                res["seq"]["recording"] = tracking(run, args.data / obj / "recording", kps, repeat=1)
             res["tracking_measured"] = f"{started} at {sha[:10]}"
             (args.results / f"{obj}.json").write_text(json.dumps(res, indent=1))
             continue

@@ -22,3 +22,14 @@ def test_detection_steps_follow_para_and_hold_out_the_mazes() -> None:
     assert verifier[verifier.index("--detector") + 1] == str(Path("r") / "mouse" / "detector-fast")
     fish = [s for s in plan("fish", "small", Path("d"), Path("r"), 2, 500) if "detect" in s.name or "verifier" in s.name]
     assert len(fish) == 4 and not any(a.startswith("arena.kinds=") for s in fish for a in s.argv)
+
+
+def test_each_object_gets_one_continuous_recording_in_a_single_shard() -> None:
+    from bench.fullframe import RECORDING_FRAMES
+
+    for obj, camera in (("mouse", "frames.cameras=[primesense]"), ("hand", "frames.cameras=[realsense-d435-640x480]")):
+        rec = next(s for s in plan(obj, "small", Path("d"), Path("r"), 2, 500) if s.name == f"{obj}: synth recording")
+        assert camera in rec.argv and f"shard_size={RECORDING_FRAMES}" in rec.argv and f"sequence.frames={RECORDING_FRAMES}" in rec.argv
+        assert rec.argv[rec.argv.index("--out") + 1] == str(Path("d") / obj / "recording")
+    mouse = next(s for s in plan("mouse", "small", Path("d"), Path("r"), 2, 500) if s.name == "mouse: synth recording")
+    assert not any(m in a for a in mouse.argv for m in MAZES)  # the arena kinds it trained on
