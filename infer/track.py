@@ -107,8 +107,8 @@ class Tracker:
         self.cube, self.floor = est.cube_mm, floor_of(est.cfg)
         self.gate = est.cfg.gate_mm if est.cfg.gate_mm > 0 else self.cube / 2
         self.center = np.full(3, np.nan)
-        self.planes: dict[tuple[int, int], tuple[np.ndarray, float] | None] = {}
-        self.frame_planes: dict[tuple[int, tuple[int, int]], tuple[np.ndarray, float] | None] = {}  # this chunk's
+        self.frame_planes: dict[tuple[int, int, int], tuple[np.ndarray, float] | None] = {}  # this chunk's
+        self.bg_planes: dict[tuple[int, int], tuple[np.ndarray, float] | None] = {}
         self.timer = Timer()
         self.masks: np.ndarray | None = None  # the chunk's clean foreground (n, h, w), for confidence
         self.still = np.zeros(0, bool)  # per frame of the chunk: its guess is the last centre (no blob left)
@@ -122,18 +122,6 @@ class Tracker:
         self.twists = settings.twists and type(est.model).__name__ == "Para"
 
     # -- detection and association -------------------------------------------------------------
-    def planes_state(self) -> dict[str, np.ndarray]:
-        """The floor-plane cache as arrays (chunk files hold it, for an exact resume)."""
-        keys = sorted(self.planes)
-        ok = [self.planes[k] is not None for k in keys]
-        rows = [np.r_[self.planes[k][0], self.planes[k][1]] if self.planes[k] is not None else np.zeros(4) for k in keys]
-        return {"state_plane_keys": np.array(keys, np.int64).reshape(-1, 2), "state_plane_ok": np.array(ok, bool),
-                "state_planes": np.array(rows, np.float64).reshape(-1, 4)}
-
-    def load_planes(self, state: dict[str, np.ndarray]) -> None:
-        for key, ok, row in zip(state["state_plane_keys"], state["state_plane_ok"], state["state_planes"], strict=True):
-            self.planes[(int(key[0]), int(key[1]))] = (row[:3].copy(), float(row[3])) if ok else None
-
     def blob_guess(self, depth: np.ndarray, labels: np.ndarray, keep: list[tuple[int, np.ndarray, float]],
                    last: np.ndarray) -> tuple[np.ndarray | None, bool]:
         """(centre of mass (3,) mm or None, jumped): of the blob nearest ``last`` (within ``max_jump``
@@ -163,22 +151,34 @@ class Tracker:
 
     # -- centring and crops --------------------------------------------------------------------
     def plane(self, depth: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, float] | None:
-        """The floor plane near ``c``: fitted once per 32-px image cell on the background, around the
-        first centre there (saved with each chunk, so a resumed run has the same planes)."""
+        """The floor plane near ``c`` as training's crops fit it, on the frame itself (the object in
+        it), once per frame and 32-px image cell. Not the background's cleaner floor: training's fit
+        tilts where the body fills the ball, the network learned on those crops, and a mouse tracked on
+        the background's planes was 7.12 mm off against 4.47 per frame on a 600-frame recording."""
         if self.floor is None:
             return None
-        if self.bg is None:
-            return floor_plane(depth, self.k, c, self.cube, training_plane)
         u, v = project(self.k, c)
-        key = (int(u // 32), int(v // 32))
-        if key not in self.planes:
-            self.planes[key] = floor_plane(self.bg, self.k, c, self.cube, training_plane)
-        if self.planes[key] is not None:
-            return self.planes[key]
-        memo = (depth.__array_interface__["data"][0], key)  # the frame's own plane, once per frame and cell
+        memo = (depth.__array_interface__["data"][0], int(u // 32), int(v // 32))
         if memo not in self.frame_planes:
             self.frame_planes[memo] = floor_plane(depth, self.k, c, self.cube, training_plane)
         return self.frame_planes[memo]
+
+    def floor_near(self, depth: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, float] | None:
+        """The floor itself near ``c``, for telling a body from the floor: the background's plane per
+        32-px image cell (fitted around the background's surface at the cell's centre pixel, whatever
+        the frames before: a resumed run finds the same), else the frame's own (:meth:`plane`)."""
+        if self.floor is None:
+            return None
+        if self.bg is None:
+            return self.plane(depth, c)
+        u, v = project(self.k, c)
+        key = (int(u // 32), int(v // 32))
+        if key not in self.bg_planes:
+            uc, vc = min(max(key[0] * 32 + 16, 0), self.k.width - 1), min(max(key[1] * 32 + 16, 0), self.k.height - 1)
+            z = float(self.bg[vc, uc])
+            at = back_project(self.k, np.array([uc], np.float64), np.array([vc], np.float64), np.array([z]))[0]
+            self.bg_planes[key] = floor_plane(self.bg, self.k, at, self.cube, training_plane) if z > 0 else None
+        return self.bg_planes[key] if self.bg_planes[key] is not None else self.plane(depth, c)
 
     def refine(self, depth: np.ndarray, c: np.ndarray, iters: int = 2) -> np.ndarray:
         """Centre of mass of the object's points in the cube around ``c`` (training's centring:
@@ -284,7 +284,7 @@ class Tracker:
         and not wall top."""
         out = np.zeros(d.shape, bool)
         for i, (f, c) in enumerate(zip(idx, centers, strict=True)):
-            pl = self.plane(frames[f], c) if np.isfinite(c).all() else None
+            pl = self.floor_near(frames[f], c) if np.isfinite(c).all() else None
             if pl is None:
                 continue
             pts = back_project(self.k, uu[i].astype(np.float32), vv[i].astype(np.float32), d[i])
@@ -636,8 +636,6 @@ def track(rec: Recording, est: PoseEstimator, k: Intrinsics, out: Path, name: st
         last = writer.load_chunk(writer.done()[-1])
         tracker.center = last["state_center"]
         tracker.prev = (rec.read(start - 1, start)[0], last["keypoints_raw"][-1])
-        if "state_planes" in last:
-            tracker.load_planes(last)
     bar = tqdm(total=len(rec), initial=start, unit="frame", desc=f"track {name}", disable=not progress, smoothing=0.1)
     threads = torch.get_num_threads()
     torch.set_num_threads(settings.threads)
@@ -646,7 +644,7 @@ def track(rec: Recording, est: PoseEstimator, k: Intrinsics, out: Path, name: st
         for s, frames in _prefetch(rec.chunks(start, settings.chunk), tracker.timer):
             res = tracker.track_chunk(frames)
             res.update(frame=np.arange(s, s + len(frames), dtype=np.int64), timestamp=np.asarray(times[s : s + len(frames)], np.float64),
-                       state_center=tracker.center, **tracker.planes_state())
+                       state_center=tracker.center)
             with tracker.timer("write"):
                 writer.write_chunk(s, res)
             bar.update(len(frames))
