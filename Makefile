@@ -119,3 +119,4 @@ bench-synth: $(STAMP)
 FULLFRAME_ARGS ?=
 bench-fullframe: $(STAMP)
 	$(PY) -m bench.fullframe --workers $(WORKERS) $(FULLFRAME_ARGS)
+	$(PY) -m bench.seq_start

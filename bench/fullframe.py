@@ -355,7 +355,21 @@ def speed_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
     return lines
 
 
-def markdown(all_res: dict[str, dict[str, Any]]) -> str:
+def seq_start_table(seq_start: dict[str, dict[str, Any]]) -> list[str]:
+    """bench.seq_start's figures: mean (median) mm per object, data set and where seq starts."""
+    from bench.seq_start import VARIANTS
+
+    names = {"para": "para alone", "seq_from_para": "seq from para (the tracker's)",
+             "seq_from_previous": "seq from the previous frame's seq estimate", "seq_chained": "seq from its own last result, chained"}
+    lines = ["| object | frames | " + " | ".join(names[v] for v in VARIANTS) + " |", "|---|---|" + "---|" * len(VARIANTS)]
+    for obj, sets in seq_start.items():
+        for name, r in sets.items():
+            cells = " | ".join(f"{r[v]['mean_mm']:.2f} ({r[v]['median_mm']:.2f})" for v in VARIANTS)
+            lines.append(f"| {obj} | {name} ({r['para']['frames']}) | {cells} |")
+    return lines
+
+
+def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, Any]] | None = None) -> str:
     any_res = next(iter(all_res.values()))
     again = [f"{what} of the {obj} measured again {r[key]}, on the same runs and data." for key, what in
              (("tracking_measured", "Tracking (its two tables)"), ("timing_measured", "Detection times"))
@@ -394,7 +408,11 @@ def markdown(all_res: dict[str, dict[str, Any]]) -> str:
              "the background, decoding and the writes. The object is out of view for the share of frames not in brackets, "
              "where the tracker looks for it on every 4th frame (its detection, 10-40 ms a frame). The repeated sequence jumps "
              "at each repeat (a new start, lost and found again); the continuous recording moves as a real one does.", "",
-             *speed_table(all_res), "", END]
+             *speed_table(all_res), "",
+             *(["### Where seq starts (`python -m bench.seq_start`: crops at the true centre, frames with the object)", "",
+                "Mean (median) mm over the report's keypoints. Starting from the previous frame's pose (moved into this frame's "
+                "crop) does not help, and chained frame after frame it drifts away: the stages learned to correct para's "
+                "errors, not their own.", "", *seq_start_table(seq_start), ""] if seq_start else []), END]
     return "\n".join(lines)
 
 
@@ -427,7 +445,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     env = {**os.environ, "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "egl")}
     started, sha = time.strftime("%Y-%m-%d %H:%M %Z"), commit()
-    done = load_done(args.results) if args.resume else {}
+    done = load_done(args.results)  # the record of every step run; reused only with --resume
     for obj in args.objects:
         steps = plan(obj, args.size, args.data, args.runs, args.workers, args.seq_steps, args.para_steps)
         if args.measure_only or args.timing_only:
@@ -435,7 +453,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif args.tracking_only:  # the recording is tracking's data
             steps = [s for s in steps if s.name.endswith("synth recording") and not (args.data / obj / "recording").is_dir()]
         for step in steps:
-            old = done.get(step.name)
+            old = done.get(step.name) if args.resume else None
             if old is not None and old.argv == step.argv:
                 print(f"== {step.name}: done by the invocation of {old.started} ({old.seconds:.0f} s)", flush=True)
                 continue
@@ -466,7 +484,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         (args.results / f"{obj}.json").write_text(json.dumps(res, indent=1))
         print(json.dumps(res, indent=1)[:3000], flush=True)
     all_res = {o: json.loads((args.results / f"{o}.json").read_text()) for o in OBJECTS if (args.results / f"{o}.json").is_file()}
-    update_results(args.out, markdown(all_res))
+    start = args.results / "seq_start.json"
+    update_results(args.out, markdown(all_res, json.loads(start.read_text()) if start.is_file() else None))
     print(args.out)
     return 0
 

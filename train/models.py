@@ -284,20 +284,26 @@ class Seq(nn.Module):
             return exp(self.para.twists(self.para_view(image)))
 
     def forward(self, image: torch.Tensor, center: torch.Tensor | None = None, upto: int | None = None) -> torch.Tensor:
-        """Para's state refined by stages 0..upto-1 (all by default) -> keypoints (B, T, 3).
+        """Para's state refined by stages 0..upto-1 (all by default) -> keypoints (B, T, 3)."""
+        if center is None:
+            raise ValueError("Seq needs the crop centre (B, 3) in mm")
+        return self.refine(image, center, self.initial(image), upto)[0]
+
+    def refine(self, image: torch.Tensor, center: torch.Tensor, local: torch.Tensor,
+               upto: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """A state (B, T, 4, 4) refined by stages 0..upto-1 -> (keypoints (B, T, 3), the final state).
 
         Same result as applying :meth:`step` in order, in O(T): in kinematic order, g_{1:p} of
         stage t's parent is final once stage p has run, and stage t changes only l_t."""
-        if center is None:
-            raise ValueError("Seq needs the crop centre (B, 3) in mm")
-        local = self.initial(image)
         n = len(self.stages) if upto is None else upto
         g: list[torch.Tensor] = []
+        final: list[torch.Tensor] = []
         for t, p in enumerate(self.parents):
             g_parent = None if p < 0 else g[p]
             lt = self.update(t, image, center, g_parent, local) if t < n else local[:, t]
+            final.append(lt)
             g.append(lt if g_parent is None else g_parent @ lt)
-        return transform_points(torch.stack(g, 1), self.para.home)
+        return transform_points(torch.stack(g, 1), self.para.home), torch.stack(final, 1)
 
 
 def keypoint_loss(pred: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:
