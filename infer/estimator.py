@@ -121,18 +121,18 @@ def check_depth(depth: np.ndarray) -> np.ndarray:
 
 def training_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
     """The plane that training's crops fit (``train.preprocess._dominant_plane``: RANSAC, 32 tries
-    on at most ~800 of ``points`` (N, 3) mm, seed 0, 4 mm), with the same arithmetic per try but
-    without its per-try Python overhead (~4x faster): the same plane, so the same crop pixels."""
+    on at most ~800 of ``points`` (N, 3) mm, seed 0, 4 mm), its tries at once instead of in a
+    Python loop (~8x faster): the same tries, so the same plane to float rounding."""
     p = points[:: max(1, len(points) // 800)]
     idx = np.random.default_rng(0).integers(0, len(p), (32, 3))
     a = p[idx[:, 0]]
     normals = np.cross(p[idx[:, 1]] - a, p[idx[:, 2]] - a)  # (32, 3), as np.cross of each pair
-    norms = np.sqrt([n.dot(n) for n in normals])  # np.linalg.norm of a vector, without its overhead
+    norms = np.sqrt(np.einsum("ij,ij->i", normals, normals))
     ok = norms >= 1e-9
     if not ok.any():
         return np.array([0, 0, -1.0]), 0.0
     n = normals[ok] / norms[ok, None] * np.where(normals[ok, 2] > 0, -1.0, 1.0)[:, None]
-    d = np.array([ni.dot(x) for ni, x in zip(n, a[ok], strict=True)])
+    d = np.einsum("ij,ij->i", n, a[ok])
     counts = (np.abs(p @ n.T - d) < 4.0).sum(0)
     best = int(np.argmax(counts))  # the first of the best, as the loop's strict >
     return n[best], float(d[best])

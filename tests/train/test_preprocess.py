@@ -73,3 +73,22 @@ def test_ball_points_read_only_the_balls_pixels_and_find_all_of_them() -> None:
             assert got.shape == want.shape and np.array_equal(got, want)
             checked += len(want) > 0
     assert checked >= 30  # most centres have points (the rest are off the image)
+
+
+def test_the_trackers_plane_fit_is_trainings() -> None:
+    """``infer.estimator.training_plane`` (all tries at once) against training's RANSAC loop
+    (``train.preprocess._dominant_plane``, the oracle) on floors with a body, walls and noise."""
+    from infer.estimator import training_plane
+    from train.preprocess import _dominant_plane
+
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        n_floor, n_body = rng.integers(200, 3000), rng.integers(0, 2000)
+        floor = np.c_[rng.uniform(-80, 80, (n_floor, 2)), 700 + rng.normal(0, 2, n_floor)]
+        tilt = rng.uniform(-0.3, 0.3, 2)
+        floor[:, 2] += floor[:, :2] @ tilt
+        body = np.c_[rng.normal(0, 20, (n_body, 2)), 700 - rng.uniform(5, 60, n_body)]
+        pts = rng.permutation(np.r_[floor, body])
+        (n0, d0), (n1, d1) = _dominant_plane(pts), training_plane(pts)
+        np.testing.assert_allclose(n1, n0, atol=1e-12)
+        assert abs(d1 - d0) < 1e-9
