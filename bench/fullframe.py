@@ -426,6 +426,14 @@ def update_results(path: Path, section: str) -> None:
     path.write_text(text)
 
 
+def write_section(results: Path, out: Path) -> None:
+    """RESULTS.md's section from the per-object figures in ``results`` (and bench.seq_start's, if there)."""
+    all_res = {o: json.loads((results / f"{o}.json").read_text()) for o in OBJECTS if (results / f"{o}.json").is_file()}
+    start = results / "seq_start.json"
+    if all_res:
+        update_results(out, markdown(all_res, json.loads(start.read_text()) if start.is_file() else None))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.fullframe", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -483,9 +491,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.results.mkdir(parents=True, exist_ok=True)
         (args.results / f"{obj}.json").write_text(json.dumps(res, indent=1))
         print(json.dumps(res, indent=1)[:3000], flush=True)
-    all_res = {o: json.loads((args.results / f"{o}.json").read_text()) for o in OBJECTS if (args.results / f"{o}.json").is_file()}
-    start = args.results / "seq_start.json"
-    update_results(args.out, markdown(all_res, json.loads(start.read_text()) if start.is_file() else None))
+    write_section(args.results, args.out)
     print(args.out)
     return 0
 

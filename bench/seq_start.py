@@ -77,6 +77,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=Path("data-fullframe"))
     ap.add_argument("--runs", type=Path, default=Path("runs-fullframe"))
     ap.add_argument("--out", type=Path, default=Path("results/fullframe/seq_start.json"))
+    ap.add_argument("--results-md", type=Path, default=Path("RESULTS.md"))
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     res = {}
@@ -86,12 +87,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(obj, json.dumps(res[obj]), flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(res, indent=1))
-    from bench.fullframe import OBJECTS, markdown, update_results
+    from bench.fullframe import write_section
 
-    folder = args.out.parent  # RESULTS.md's section again, with this table
-    all_res = {o: json.loads((folder / f"{o}.json").read_text()) for o in OBJECTS if (folder / f"{o}.json").is_file()}
-    if all_res:
-        update_results(Path("RESULTS.md"), markdown(all_res, res))
+    write_section(args.out.parent, args.results_md)  # RESULTS.md's section again, with this table
     return 0
 
 

@@ -122,7 +122,7 @@ def check_depth(depth: np.ndarray) -> np.ndarray:
 def training_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
     """The plane that training's crops fit (``train.preprocess._dominant_plane``: RANSAC, 32 tries
     on at most ~800 of ``points`` (N, 3) mm, seed 0, 4 mm), its tries at once instead of in a
-    Python loop (~8x faster): the same tries, so the same plane to float rounding."""
+    Python loop (1.2-1.8x faster on 3,000 points): the same tries, so the same plane to float rounding."""
     p = points[:: max(1, len(points) // 800)]
     idx = np.random.default_rng(0).integers(0, len(p), (32, 3))
     a = p[idx[:, 0]]

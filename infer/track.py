@@ -8,7 +8,7 @@ Per chunk of N frames (all steps batched or vectorised over the chunk):
    else the largest; no blob: not found (the object left), or the estimator's own detection when
    there is no background;
 3. crop at the blob's refined centre of mass (training's centring: floor-band or depth-gated points
-   in the cube), with the floor plane fitted once per image cell on the background (a static camera);
+   in the cube), with the floor plane fitted on the frame as training's crops are (once per image cell);
 4. one network pass for the chunk, then ``recentre`` passes cropping around each estimate's
    keypoint centroid (as :meth:`PoseEstimator.estimate_batch`);
 5. confidence: the fraction of keypoints that project onto foreground at their own depth; with a
@@ -344,9 +344,8 @@ class Tracker:
     def _track_chained(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
         """In windows of :data:`CHAIN_WINDOW` frames: centres chained from the last found estimate,
         one batched network pass, every estimate checked by the verifier (windows widen while it
-        accepts them all); at the first it rejects,
-        the estimator's detection, and the chain starts again from what it finds (or from the next
-        frame's detection while the object is away)."""
+        accepts them all); at the first it rejects, the estimator's detection, and the chain starts
+        again from what it finds (or from the next frame's detection while the object is away)."""
         n, i, last, w, lost = len(frames), 0, self.center, CHAIN_WINDOW, 0
         while i < n:
             if not np.isfinite(last).all():  # lost: the estimator's detection on every redetect_every-th frame ...
