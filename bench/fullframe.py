@@ -247,7 +247,25 @@ def track_speed(est, seqs: list[dict[str, np.ndarray]], repeat: int, tmp: Path, 
     seconds, stages = sorted(runs[1:], key=lambda r: r[0])[repeats // 2]  # the median of the warm runs
     return {"frames": len(frames), "size": f"{frames.shape[2]}x{frames.shape[1]}", "fps": len(frames) / seconds,
             "fps_first_run": len(frames) / runs[0][0], "warm_runs": repeats, "present": float(s["present"].mean()),
-            "seconds_per_stage": stages}
+            "seconds_per_stage": stages, "study": study_speed(est.run, path, k, tmp)}
+
+
+def study_speed(run: Path, path: Path, k: Any, tmp: Path, copies: int = 8, jobs: int = 2) -> dict[str, Any]:
+    """``infer track``'s frames/s over a study: ``copies`` of the recording at ``path`` over ``jobs``
+    processes (:mod:`infer.study`), wall clock with the processes' start-up and the summary plots (no
+    MP4), right after :func:`track_speed`'s single-recording runs."""
+    from infer.study import track_study
+
+    links = []
+    for i in range(copies):
+        links.append(tmp / f"study-{i}{path.suffix}")
+        links[-1].unlink(missing_ok=True)
+        links[-1].symlink_to(path)
+    res = track_study(links, run, tmp / "study", jobs, intrinsics=f"{k.fx},{k.fy},{k.cx},{k.cy}", video_frames=0, progress=False)
+    if res.errors:
+        raise RuntimeError(f"study speed: {next(iter(res.errors.values()))}")
+    return {"recordings": copies, "jobs": jobs, "frames": res.frames, "fps": res.frames / res.wall_s, "startup_s": res.startup_s,
+            "warm_fps": res.warm_fps}
 
 
 def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
@@ -338,8 +356,8 @@ def detection_time_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
 
 def speed_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
     lines = ["| object | recording | frames (object in view) | size | infer track FPS (decode to written session) | first run (FPS) "
-             "| its network alone, same run (FPS) | where the time goes (s) |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| its network alone, same run (FPS) | a study of 8 copies over 2 jobs, same run (FPS) | where the time goes (s) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for obj, res in all_res.items():
         for key, label in (("tracking", "a 32-frame sequence repeated"), ("recording", "one continuous recording")):
             t = res.get("seq", {}).get(key)
@@ -351,7 +369,10 @@ def speed_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
             net_fps = "-" if not net else f"{sp['frames'] / net:.0f}"
             first = f"{sp['fps_first_run']:.0f}" if "fps_first_run" in sp else "-"
             view = f" ({sp['present']:.0%})" if "present" in sp else ""
-            lines.append(f"| {obj} | {label} | {sp['frames']}{view} | {sp['size']} | {sp['fps']:.0f} | {first} | {net_fps} | {stages} |")
+            st = sp.get("study")
+            study = "-" if not st else f"{st['warm_fps']:.0f} ({st['fps']:.0f} all in)"
+            lines.append(f"| {obj} | {label} | {sp['frames']}{view} | {sp['size']} | {sp['fps']:.0f} | {first} | {net_fps} | {study} "
+                         f"| {stages} |")
     return lines
 
 
@@ -407,7 +428,12 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "its one-off set-up (graph tracing) and, on this VM, the first touch of memory pages; both columns include "
              "the background, decoding and the writes. The object is out of view for the share of frames not in brackets, "
              "where the tracker looks for it on every 4th frame (its detection, 10-40 ms a frame). The repeated sequence jumps "
-             "at each repeat (a new start, lost and found again); the continuous recording moves as a real one does.", "",
+             "at each repeat (a new start, lost and found again); the continuous recording moves as a real one does. A study "
+             "(`infer track A B ... --jobs 2`, :mod:`infer.study`) tracks its recordings side by side, one process and core each: "
+             "its column is frames/s over 8 copies of the same recording once each job is warm (its recordings after its first, "
+             "summed over the 2 jobs: a long study's rate; each session's summary plot included), and in brackets the wall clock "
+             "of the whole study with the processes' start-up (spawn, torch, loading the run and tracing its graphs: "
+             "once per job, however long the study).", "",
              *speed_table(all_res), "",
              *(["### Where seq starts (`python -m bench.seq_start`: crops at the true centre, frames with the object)", "",
                 "Mean (median) mm over the report's keypoints. Starting from the previous frame's pose (moved into this frame's "

@@ -94,7 +94,8 @@ def _export_paths(args: argparse.Namespace) -> tuple[Path, Path]:
 
 def _track_parser(sub) -> None:
     t = sub.add_parser("track", help="pose through a whole recording: session HDF5 + CSV, overlay MP4, summary plot")
-    t.add_argument("recording", type=Path, help="folder of 16-bit PNG/TIFF frames, .npy/.npz, .dat, .mkv/.avi (FFV1) or .bag")
+    t.add_argument("recording", type=Path, nargs="+",
+                   help="folder of 16-bit PNG/TIFF frames, .npy/.npz, .dat, .mkv/.avi (FFV1) or .bag; several: a study, see --jobs")
     t.add_argument("--run", type=Path, required=True)
     cam = t.add_mutually_exclusive_group()
     cam.add_argument("--camera", help="a camera preset by name (synth.cameras), e.g. kinect2, primesense, realsense-d435")
@@ -107,10 +108,11 @@ def _track_parser(sub) -> None:
     t.add_argument("--video-frames", type=int, default=1800, help="frames in the overlay MP4 (0: none, -1: all)")
     t.add_argument("--no-background", action="store_true", help="detect on every frame (slow): for an object that stays put")
     t.add_argument("--nwb", action="store_true", help="also the session as NWB through ndx-pose (pip install -e .[nwb])")
+    t.add_argument("--jobs", type=int, default=1, help="recordings tracked at once, one process and core each (a study)")
 
 
 def _track(args: argparse.Namespace) -> int:
-    from infer.track import TrackSettings, track_files
+    from infer.track import TrackSettings
 
     frames = None if args.video_frames < 0 else args.video_frames
     if args.nwb:
@@ -118,8 +120,13 @@ def _track(args: argparse.Namespace) -> int:
             import ndx_pose  # noqa: F401  (before hours of tracking, not after)
         except ImportError:
             raise ValueError("--nwb needs ndx-pose: pip install -e .[nwb]") from None
-    res = track_files(args.recording, args.run, args.out, args.camera, args.intrinsics, args.size, not args.no_smooth,
-                      args.resume, frames, TrackSettings(chunk=args.chunk, background=not args.no_background))
+    kw = {"camera": args.camera, "intrinsics": args.intrinsics, "size": args.size, "smooth": not args.no_smooth,
+          "resume": args.resume, "video_frames": frames, "settings": TrackSettings(chunk=args.chunk, background=not args.no_background)}
+    if len(args.recording) > 1 or args.jobs > 1:
+        return _track_study(args, kw)
+    from infer.track import track_files
+
+    res = track_files(args.recording[0], args.run, args.out, **kw)
     if args.nwb:
         from infer.nwb import write_nwb
 
@@ -133,6 +140,25 @@ def _track(args: argparse.Namespace) -> int:
         if res.get(key):
             print(res[key])
     return 0
+
+
+def _track_study(args: argparse.Namespace, kw: dict) -> int:
+    """Several recordings over ``--jobs`` processes; each one's files, its error's line, and the study's frames/s."""
+    from infer.study import track_study
+
+    study = track_study(args.recording, args.run, args.out, args.jobs, **kw)
+    for res in study.results.values():
+        if args.nwb:
+            from infer.nwb import write_nwb
+
+            res["nwb"] = write_nwb(res["h5"])
+        print(" ".join(str(res[key]) for key in ("h5", "csv", "mp4", "png", "nwb") if res.get(key)))
+    for err in study.errors.values():
+        print(f"error: {err}", file=sys.stderr)
+    print(f"{len(study.results)} of {len(args.recording)} recordings, {study.frames} frames in {study.wall_s:.1f} s wall clock = "
+          f"{study.frames / max(study.wall_s, 1e-9):.0f} frames/s over the study ({args.jobs} jobs; overlay videos, plots and "
+          f"{study.startup_s:.1f} s of start-up included; {study.warm_fps:.0f} frames/s once each job is warm)", file=sys.stderr)
+    return 1 if study.errors else 0
 
 
 def _predict(args: argparse.Namespace) -> int:

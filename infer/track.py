@@ -702,17 +702,23 @@ def resolve_intrinsics(rec: Recording, camera: str | None = None, intrinsics: st
     return k
 
 
+def session_name(recording: Path) -> str:
+    """The session files' name of a recording: a file's stem, a folder's name."""
+    return recording.stem if recording.is_file() else recording.name
+
+
 def track_files(recording: Path, run: Path, out: Path, camera: str | None = None, intrinsics: str | None = None,
                 size: str | None = None, smooth: bool = True, resume: bool = False, video_frames: int | None = 1800,
-                settings: TrackSettings = TrackSettings(), progress: bool = True) -> dict:
-    """``infer track``: the session's HDF5 and CSV, then its overlay MP4 and summary PNG, in ``out``."""
+                settings: TrackSettings = TrackSettings(), progress: bool = True, est: PoseEstimator | None = None) -> dict:
+    """``infer track``: the session's HDF5 and CSV, then its overlay MP4 and summary PNG, in ``out``;
+    ``est``: the run's estimator already loaded (a study's worker keeps its traced graphs)."""
     from infer.overlay_video import write_overlay, write_summary
     from infer.readers import open_recording
 
     rec = open_recording(recording, size)
     k = resolve_intrinsics(rec, camera, intrinsics)
-    est = PoseEstimator.load(run)
-    name = recording.stem if recording.is_file() else recording.name
+    est = est or PoseEstimator.load(run)
+    name = session_name(recording)
     res = track(rec, est, k, out, name, settings, resume, smooth, progress=progress)
     t = time.perf_counter()
     if video_frames != 0:

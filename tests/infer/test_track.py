@@ -290,3 +290,35 @@ def test_a_front_view_chain_follows_the_hand_not_the_forearm_behind_it() -> None
     meanshift = np.abs(front._chain(frames[1:], centres[0], None)[:, 0] - centres[1:, 0])
     # mm off the hand's centre after 19 frames: 9.1 chained by shifts, 20.5 by mean-shift (11.5 after the first)
     assert shifted.max() < 10 and (meanshift > 1.5 * shifted).all(), (shifted.round(1), meanshift.round(1))
+
+
+def test_a_study_over_two_jobs_writes_what_each_recording_alone_writes(seq, run: Path, tmp_path: Path, capsys) -> None:
+    """Two recordings and a truncated one over two worker processes: the two sessions' files are
+    byte for byte those of ``infer track`` on each alone, the bad one gets its line and no files."""
+    rec, folder = seq
+    study = tmp_path / "study"
+    study.mkdir()
+    write_stack(study / "a.npy", rec.frames)
+    write_stack(study / "b.npy", rec.frames[::-1].copy())
+    data = (folder / "recording.mkv").read_bytes()
+    (study / "cut.mkv").write_bytes(data[: len(data) // 2])
+    cam = ["--intrinsics", "285.15,285.15,160,120", "--chunk", "8", "--video-frames", "0"]
+    code = main(["track", str(study / "a.npy"), str(study / "b.npy"), str(study / "cut.mkv"), "--run", str(run),
+                 "--out", str(tmp_path / "together"), "--jobs", "2", *cam])
+    err = capsys.readouterr().err
+    assert code == 1 and "cut.mkv" in err and "cut short" in err and "2 of 3 recordings" in err
+    for name in ("a", "b"):
+        assert main(["track", str(study / f"{name}.npy"), "--run", str(run), "--out", str(tmp_path / "alone"), *cam]) == 0
+        for ext in (".h5", ".csv"):
+            assert (tmp_path / "together" / f"{name}{ext}").read_bytes() == (tmp_path / "alone" / f"{name}{ext}").read_bytes()
+    assert not list((tmp_path / "together").glob("cut*.h5"))
+
+
+def test_a_study_refuses_two_recordings_with_one_session_name(run: Path, tmp_path: Path) -> None:
+    from infer.study import track_study
+
+    for d in ("s1", "s2"):
+        (tmp_path / d / "depth").mkdir(parents=True)
+    with pytest.raises(ValueError, match="s2/depth: its session name 'depth' is also .*s1/depth"):
+        track_study([tmp_path / "s1" / "depth", tmp_path / "s2" / "depth"], run, tmp_path / "out", progress=False)
+    assert not (tmp_path / "out").exists()
