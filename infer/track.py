@@ -37,7 +37,7 @@ import cv2
 import numpy as np
 import torch
 
-from infer.estimator import PoseEstimator, training_plane
+from infer.estimator import PoseEstimator, check_depth, training_plane
 from infer.foreground import Foreground, back_project, build_background
 from infer.readers import Recording
 from infer.session import SessionMeta, SessionWriter
@@ -345,15 +345,20 @@ class Tracker:
         """In windows of :data:`CHAIN_WINDOW` frames: centres chained from the last found estimate,
         one batched network pass, every estimate checked by the verifier (windows widen while it
         accepts them all); at the first it rejects, the estimator's detection, and the chain starts
-        again from what it finds (or from the next frame's detection while the object is away)."""
-        n, i, last, w, lost = len(frames), 0, self.center, CHAIN_WINDOW, 0
+        again at the frame it found the object in (or the next detection's while the object is away).
+        A detection's frame is estimated in its window's batch; should the verifier reject it there,
+        the detection's own estimate stands (:meth:`_detect_at`)."""
+        n, i, last, w, lost, found_at = len(frames), 0, self.center, CHAIN_WINDOW, 0, -1
         while i < n:
-            if not np.isfinite(last).all():  # lost: the estimator's detection on every redetect_every-th frame ...
+            if not np.isfinite(last).all():  # lost: detection on every redetect_every-th frame ...
                 if lost % self.s.redetect_every == 0:
                     with self.timer("detect"):
-                        last = self._detect_at(frames, i, out)
+                        last = self._detect_at(frames, i, out) if found_at == i else self._detect_centre(frames, i)
                     if np.isfinite(last).all() and lost:  # ... and, once found, the frames skipped before it
                         self._backfill(frames, i, min(lost, self.s.redetect_every - 1), last, out)
+                    if np.isfinite(last).all() and found_at != i:  # the chain starts at the detection's frame
+                        lost, found_at = 0, i
+                        continue
                 lost = 0 if np.isfinite(last).all() else lost + 1
                 i += 1
                 continue
@@ -368,6 +373,8 @@ class Tracker:
                 continue
             idx, guesses = idx[:cut], guesses[:cut]
             self._estimate(frames, idx, guesses, out)
+            if idx[0] == found_at and out["found"][found_at]:
+                out["source"][found_at] = DETECTED
             bad = idx[~out["found"][idx]]
             broke = len(bad) > 0 or rejected.any()
             i = int(bad[0]) if len(bad) else int(idx[-1]) + 1  # frames after a rejected one are done again
@@ -390,6 +397,12 @@ class Tracker:
         with self.timer("crop"):
             guesses = self._chain(frames[idx], center, frames[i])
         self._estimate(frames, idx, guesses, out)
+
+    def _detect_centre(self, frames: np.ndarray, i: int) -> np.ndarray:
+        """The estimator's detection alone on frame ``i``: the centre (3,) mm it found the object at,
+        NaN when it found none (the network runs in the chain's next window, batched)."""
+        det = self.est.detect(check_depth(frames[i]), self.k, self.bg)
+        return np.asarray(det.center, np.float64) if det.found else np.full(3, np.nan)
 
     def _detect_at(self, frames: np.ndarray, i: int, out: dict[str, np.ndarray]) -> np.ndarray:
         """The estimator's detection and estimate for frame ``i`` into ``out``; its keypoints'

@@ -216,19 +216,22 @@ def test_without_a_foreground_the_centre_is_chained_and_detection_runs_only_to_f
                                                                                                monkeypatch) -> None:
     """No background (as in front views): with a verifier the tracker follows the centre from frame to frame and
     detects only while the object is not found: at the start and on every 3rd frame of the absence (12-19), not in the
-    23 frames in view after the first. The mouse is back at frame 20 and detected at 21: 20 is chained back from 21."""
+    23 frames in view after the first, and the network runs on a detection's frame in its chain's batch. The mouse is
+    back at frame 20 and detected at 21: 20 is chained back from 21."""
     rec, folder = seq
     est = PoseEstimator.load(run)
     est.verifier = _TruthVerifier(rec, est.cube_mm)
-    calls = []
-    detect_batch = est.estimate_batch
-    monkeypatch.setattr(est, "estimate_batch", lambda depths, *a, **kw: calls.append(len(depths)) or detect_batch(depths, *a, **kw))
+    calls, estimates = [], []
+    detect, detect_batch = est.detect, est.estimate_batch
+    monkeypatch.setattr(est, "detect", lambda d, *a, **kw: calls.append(1) or detect(d, *a, **kw))
+    monkeypatch.setattr(est, "estimate_batch", lambda depths, *a, **kw: estimates.append(len(depths)) or detect_batch(depths, *a, **kw))
     res = track(open_recording(folder / "recording.npy"), est, rec.intrinsics, tmp_path, "s",
                 TrackSettings(chunk=32, background=False, redetect_every=3), progress=False)
     data, _ = read_session(res["h5"])
     np.testing.assert_array_equal(data["found"], rec.present)
     assert np.flatnonzero(data["source"] == 2).tolist() == [0, ABSENT[1] + 1]  # the first frame, and the return
     assert sum(calls) == 1 + len(range(ABSENT[0], ABSENT[1] + 2, 3)), calls  # frames 0, 12, 15, 18, 21
+    assert not estimates  # a detection's frame is estimated in its chain's first window, not alone at batch 1
     err = np.linalg.norm(data["keypoints_raw"] - rec.keypoints, axis=-1).mean(-1)[rec.present]
     per_frame = [est.estimate(f, rec.intrinsics) for f in rec.frames[rec.present]]
     pf_err = np.mean([np.linalg.norm(e.keypoints - g, axis=-1).mean() for e, g in zip(per_frame, rec.keypoints[rec.present], strict=True)])
