@@ -1,5 +1,5 @@
 """python -m infer eval --object mouse [--preset fast] | predict FRAME --run RUN [--fx --fy --cx --cy] | export RUN --onnx OUT
-| track RECORDING --run RUN [--camera NAME | --intrinsics fx,fy,cx,cy] [--out DIR]"""
+| track RECORDING [RECORDING ...] --run RUN [--camera NAME | --intrinsics fx,fy,cx,cy] [--out DIR] [--jobs N]"""
 
 from __future__ import annotations
 
