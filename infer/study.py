@@ -37,7 +37,8 @@ class StudyResult:
 
     @property
     def startup_s(self) -> float:
-        """Seconds until the first worker began tracking: processes spawned, torch and the run loaded."""
+        """Seconds until the first worker began its first recording: processes spawned and their imports
+        (the run is loaded and its graphs traced within each worker's first recording)."""
         return min((r["started"] for r in self.results.values()), default=self.start) - self.start
 
     @property
