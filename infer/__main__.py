@@ -121,16 +121,13 @@ def _track(args: argparse.Namespace) -> int:
         except ImportError:
             raise ValueError("--nwb needs ndx-pose: pip install -e .[nwb]") from None
     kw = {"camera": args.camera, "intrinsics": args.intrinsics, "size": args.size, "smooth": not args.no_smooth,
-          "resume": args.resume, "video_frames": frames, "settings": TrackSettings(chunk=args.chunk, background=not args.no_background)}
+          "resume": args.resume, "video_frames": frames, "settings": TrackSettings(chunk=args.chunk, background=not args.no_background),
+          "nwb": args.nwb}
     if len(args.recording) > 1 or args.jobs > 1:
         return _track_study(args, kw)
     from infer.track import track_files
 
     res = track_files(args.recording[0], args.run, args.out, **kw)
-    if args.nwb:
-        from infer.nwb import write_nwb
-
-        res["nwb"] = write_nwb(res["h5"])
     n, sec = res["frames"], res["seconds"]
     busy = sum(v for k, v in sec.items() if k != "video")
     print(f"{n} frames in {busy:.1f} s = {n / max(busy, 1e-9):.0f} frames/s (decode, detect, crop, network, write; "
@@ -148,10 +145,6 @@ def _track_study(args: argparse.Namespace, kw: dict) -> int:
 
     study = track_study(args.recording, args.run, args.out, args.jobs, **kw)
     for res in study.results.values():
-        if args.nwb:
-            from infer.nwb import write_nwb
-
-            res["nwb"] = write_nwb(res["h5"])
         print(" ".join(str(res[key]) for key in ("h5", "csv", "mp4", "png", "nwb") if res.get(key)))
     for err in study.errors.values():
         print(f"error: {err}", file=sys.stderr)

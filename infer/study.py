@@ -16,6 +16,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
+from unittest.mock import patch
 
 from infer.estimator import PoseEstimator
 from infer.track import TrackSettings, session_name, track_files
@@ -86,14 +87,13 @@ def _track_one(recording: Path, run: Path, out: Path, kwargs: dict) -> dict:
 def track_study(recordings: list[Path], run: Path, out: Path, jobs: int = 2, settings: TrackSettings | None = None,
                 progress: bool = True, **kwargs) -> StudyResult:
     """Track every recording into ``out`` with ``jobs`` worker processes (spawned: no forked torch
-    state); ``kwargs`` go to :func:`track_files` (camera, intrinsics, size, smooth, resume, video_frames)."""
+    state); ``kwargs`` go to :func:`track_files` (camera, intrinsics, size, smooth, resume, video_frames, nwb)."""
     from tqdm import tqdm
 
     check_names(recordings)
     res = StudyResult(start=time.time())
-    saved = {k: os.environ.get(k) for k in ONE_THREAD}
-    os.environ.update(ONE_THREAD)  # read by the workers' BLAS and OpenMP as they start (spawned as tasks are submitted)
-    try:
+    # read by the workers' BLAS and OpenMP as they start (they are spawned as tasks are submitted)
+    with patch.dict(os.environ, ONE_THREAD):
         with ProcessPoolExecutor(max_workers=max(1, min(jobs, len(recordings))), mp_context=multiprocessing.get_context("spawn"),
                                  initializer=_one_thread) as pool:
             kw = {"settings": settings or TrackSettings(), **kwargs}
@@ -106,15 +106,6 @@ def track_study(recordings: list[Path], run: Path, out: Path, jobs: int = 2, set
                     except (ValueError, OSError, RuntimeError) as e:  # one bad recording does not stop the study
                         res.errors[rec] = str(e)
                     bar.update(1)
-    finally:
-        _restore(saved)
     res.wall_s = time.time() - res.start
     return res
 
-
-def _restore(saved: dict[str, str | None]) -> None:
-    for k, v in saved.items():
-        if v is None:
-            os.environ.pop(k, None)
-        else:
-            os.environ[k] = v

@@ -722,9 +722,11 @@ def session_name(recording: Path) -> str:
 
 def track_files(recording: Path, run: Path, out: Path, camera: str | None = None, intrinsics: str | None = None,
                 size: str | None = None, smooth: bool = True, resume: bool = False, video_frames: int | None = 1800,
-                settings: TrackSettings = TrackSettings(), progress: bool = True, est: PoseEstimator | None = None) -> dict:
-    """``infer track``: the session's HDF5 and CSV, then its overlay MP4 and summary PNG, in ``out``;
-    ``est``: the run's estimator already loaded (a study's worker keeps its traced graphs)."""
+                settings: TrackSettings = TrackSettings(), progress: bool = True, est: PoseEstimator | None = None,
+                nwb: bool = False) -> dict:
+    """``infer track``: the session's HDF5 and CSV, then its overlay MP4 and summary PNG (and with
+    ``nwb`` its NWB file), in ``out``; ``est``: the run's estimator already loaded (a study's worker
+    keeps its traced graphs)."""
     from infer.overlay_video import write_overlay, write_summary
     from infer.readers import open_recording
 
@@ -739,4 +741,8 @@ def track_files(recording: Path, run: Path, out: Path, camera: str | None = None
     res["png"] = write_summary(res["h5"], out / f"{name}_summary.png")
     res["seconds"]["video"] = time.perf_counter() - t
     rec.close()
+    if nwb:
+        from infer.nwb import write_nwb
+
+        res["nwb"] = write_nwb(res["h5"])
     return res
