@@ -141,8 +141,10 @@ def _f(x: float | None, nd: int = 2) -> str:
     return "-" if x is None else f"{x:.{nd}f}"
 
 
-def object_section(obj: str, res: dict[str, Any], seq_rollins: dict[int, dict[str, float]], results: Path) -> tuple[list[str], list[str]]:
-    """RESULTS.md's section of one object, and its lines of the target check."""
+def object_section(obj: str, res: dict[str, Any], seq_rollins: dict[int, dict[str, float]], results: Path,
+                   in_view: np.ndarray | None = None) -> tuple[list[str], list[str]]:
+    """RESULTS.md's section of one object, and its lines of the target check; ``in_view`` (per test
+    frame, :func:`all_in_view`) splits the ratios by whether every keypoint is in view."""
     table_set = res.get("table_set", "all")
     m = {name: {**r, **r["sets"][table_set]} for name, r in res["methods"].items()}  # the table's keypoint set only
     lines = [f"## {obj}", "",
@@ -171,13 +173,17 @@ def object_section(obj: str, res: dict[str, Any], seq_rollins: dict[int, dict[st
               f"seq refining para keypoint by keypoint, the frame it improved most: ![seq]({rel}/seq_refinement.png)", "",
               f"Worst frames per method: ![worst]({rel}/worst.png)", ""]
     errs = seed_errors(obj, results)
-    lines += seeds_section(errs, seq_rollins)
+    lines += seeds_section(errs, seq_rollins) + view_section(errs, in_view)
     checks = []
     for a, b, limit, what in (("seq", "para", SEQ_GAIN, f"seq / para <= {SEQ_GAIN}"), ("para", "baseline", 1.0, "para / baseline <= 1")):
         r = ratio_over_seeds(errs, a, b)
         if r is not None:
+            seen = None if in_view is None or len(view_section(errs, in_view)) == 0 else ratio_over_seeds(
+                {s: {k: e[in_view] for k, e in d.items()} for s, d in errs.items()}, a, b)
             checks.append(f"| {obj} | {what} | {r} (mean of {r.seeds} seed{'s' * (r.seeds > 1)}; "
-                          f"{m[a]['mean_mm']:.2f} / {m[b]['mean_mm']:.2f} mm at seed 0) | {_verdict(r, limit)} |")
+                          f"{m[a]['mean_mm']:.2f} / {m[b]['mean_mm']:.2f} mm at seed 0"
+                          + ("" if seen is None else f"; {seen.value:.3f} on the {int(in_view.sum())} frames with every keypoint in view")
+                          + f") | {_verdict(r, limit)} |")
     if "seq" in m:
         f1 = m["seq"]["fps_batch1"]
         checks.append(f"| {obj} | seq >= {SEQ_FPS:.0f} network FPS, batch 1 | {f1:.0f} FPS | {'met' if f1 >= SEQ_FPS else '**missed**'} |")
@@ -210,6 +216,39 @@ def seeds_section(errs: dict[int, dict[str, np.ndarray]], rollins: dict[int, dic
                   "| seed | para alone | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
         for seed, v in sorted(rollins.items()):
             lines.append(f"| {seed} | {_f(v.get('para'))} | " + " | ".join(_f(v.get(k)) for k in names) + " |")
+    return lines + [""]
+
+
+def all_in_view(res: dict[str, Any], test_dir: Path) -> np.ndarray | None:
+    """Per test frame (N,): is every keypoint of the table's set in view (synth's ``visible``: no
+    surface in front of it)? None without the split."""
+    from synth.shards import Split
+
+    if not (test_dir / "manifest.json").is_file():
+        return None
+    split = Split(test_dir)
+    vis = split.batch(np.arange(len(split)), keys=("visible",))["visible"].astype(bool)
+    names = res["sets"]["all"]
+    return vis[:, [names.index(n) for n in res["sets"][res.get("table_set", "all")]]].all(1)
+
+
+def view_section(errs: dict[int, dict[str, np.ndarray]], in_view: np.ndarray | None) -> list[str]:
+    """The targets' ratios apart on frames with every keypoint in view and on frames with one hidden
+    (behind the body or the arena), over the same seeds: a local patch cannot show a hidden keypoint."""
+    if in_view is None or not errs or any(len(e) != len(in_view) for d in errs.values() for e in d.values()):
+        return []
+    lines = ["The same seeds, test frames apart by whether every keypoint of the table's set is in view "
+             "(a keypoint behind the body or a wall is hidden; seq's local patches cannot show it):", "",
+             "| frames | n | baseline (mm) | para (mm) | seq (mm) | seq / para | para / baseline |", "|---|---|---|---|---|---|---|"]
+    for label, mask in (("every keypoint in view", in_view), ("a keypoint hidden", ~in_view)):
+        if mask.sum() < 2:
+            continue
+        sub = {s: {m: e[mask] for m, e in d.items()} for s, d in errs.items()}
+        means = [np.mean([sub[s][m].mean() for s in sub if m in sub[s]]) if any(m in sub[s] for s in sub) else None
+                 for m in ("baseline", "para", "seq")]
+        ratios = [ratio_over_seeds(sub, a, b) for a, b in (("seq", "para"), ("para", "baseline"))]
+        lines.append(f"| {label} | {int(mask.sum())} | " + " | ".join(_f(m) for m in means) + " | "
+                     + " | ".join("-" if r is None else str(r) for r in ratios) + " |")
     return lines + [""]
 
 
@@ -253,7 +292,8 @@ def write_results(path: Path, args: argparse.Namespace, steps: list[Step], all_r
              "redistributable); the paper's figures are quoted beside them for the trend only.", ""]
     sections, checks = [], []
     for obj, res in all_res.items():
-        s, c = object_section(obj, res, rollin_ablation(obj, runs, args.preset), Path(args.results))
+        in_view = all_in_view(res, Path(args.data or f"data-{args.size}") / obj / "test")
+        s, c = object_section(obj, res, rollin_ablation(obj, runs, args.preset), Path(args.results), in_view)
         sections += s
         checks += c
     lines += ["## Targets", "", "| object | target | measured | |", "|---|---|---|---|", *checks, ""]

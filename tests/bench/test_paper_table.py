@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import bootstrap
 
-from bench.paper_table import PAPER, object_section, seed_dirs, twists_section
+from bench.paper_table import PAPER, object_section, seed_dirs, twists_section, view_section
 from bench.stats import paired_ratio
 
 
@@ -70,3 +70,22 @@ def test_paired_interval_matches_scipys_bootstrap_and_pairing_narrows_it() -> No
     assert abs(r.low - ref.low) < 0.01 and abs(r.high - ref.high) < 0.01
     unpaired = paired_ratio([a], [rng.permutation(b)], resamples=3000, seed=1)  # same means, pairs broken
     assert (r.high - r.low) < 0.5 * (unpaired.high - unpaired.low)
+
+
+def test_ratios_apart_for_frames_with_a_hidden_keypoint_are_those_of_each_subset() -> None:
+    """seq halves para's error where every keypoint is in view and gains nothing where one is hidden:
+    each row's ratio is the subset's own mean ratio over the seeds, the frame counts are the masks'."""
+    base = _frames(1.0)
+    in_view = np.arange(len(base)) < 300
+    errs = {seed: {"baseline": 6.0 * base, "para": 5.0 * base * (1 + 0.1 * seed),
+                   "seq": np.where(in_view, 0.5, 1.0) * 5.0 * base * (1 + 0.1 * seed)} for seed in (0, 1)}
+    rows = [r for r in view_section(errs, in_view) if r.startswith("| every") or r.startswith("| a keypoint")]
+    assert len(rows) == 2
+    for row, mask, gain in zip(rows, (in_view, ~in_view), (0.5, 1.0), strict=True):
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        para = np.mean([errs[s]["para"][mask].mean() for s in errs])
+        assert int(cells[1]) == mask.sum() and abs(float(cells[3]) - para) < 0.005
+        assert cells[5].startswith(f"{gain:.3f} ")  # seq / para of that subset alone
+        want = np.mean([errs[s]["para"][mask] for s in errs], 0).mean() / (6.0 * base[mask]).mean()
+        assert cells[6].startswith(f"{want:.3f} ")
+    assert view_section(errs, in_view[:-1]) == [] and view_section(errs, None) == []
