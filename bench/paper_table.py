@@ -121,6 +121,19 @@ def seed_errors(obj: str, results: Path) -> dict[int, dict[str, np.ndarray]]:
     return out
 
 
+def seed_fps(obj: str, results: Path, method: str) -> dict[int, float]:
+    """Per seed evaluated so far: the method's network FPS at batch 1 in that seed's eval. Each eval
+    times the network once, beside whatever else ran: their median is the figure."""
+    out = {}
+    for seed, folder in seed_folders(results):
+        path = folder / obj / "results.json"
+        if path.is_file():
+            r = json.loads(path.read_text())["methods"].get(method)
+            if r is not None:
+                out[seed] = float(r["fps_batch1"])
+    return out
+
+
 def ratio_over_seeds(errs: dict[int, dict[str, np.ndarray]], a: str, b: str) -> Ratio | None:
     seeds = [s for s in sorted(errs) if a in errs[s] and b in errs[s]]
     if not seeds:
@@ -184,9 +197,12 @@ def object_section(obj: str, res: dict[str, Any], seq_rollins: dict[int, dict[st
                           f"{m[a]['mean_mm']:.2f} / {m[b]['mean_mm']:.2f} mm at seed 0"
                           + ("" if seen is None else f"; {seen.value:.3f} on the {int(in_view.sum())} frames with every keypoint in view")
                           + f") | {_verdict(r, limit)} |")
-    if "seq" in m:
-        f1 = m["seq"]["fps_batch1"]
-        checks.append(f"| {obj} | seq >= {SEQ_FPS:.0f} network FPS, batch 1 | {f1:.0f} FPS | {'met' if f1 >= SEQ_FPS else '**missed**'} |")
+    fps = seed_fps(obj, results, "seq")
+    if fps:
+        f1 = float(np.median(list(fps.values())))
+        each = ", ".join(f"{v:.0f}" for _, v in sorted(fps.items()))
+        checks.append(f"| {obj} | seq >= {SEQ_FPS:.0f} network FPS, batch 1 | {f1:.0f} FPS (median of the {len(fps)} seeds' evals: "
+                      f"{each}) | {'met' if f1 >= SEQ_FPS else '**missed**'} |")
     return lines, checks
 
 

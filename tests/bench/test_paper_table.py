@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -11,10 +12,13 @@ from bench.paper_table import PAPER, object_section, seed_dirs, twists_section, 
 from bench.stats import paired_ratio
 
 
-def _errors(results: Path, obj: str, seed: int, **methods: np.ndarray) -> None:
+def _errors(results: Path, obj: str, seed: int, fps: dict[str, float] | None = None, **methods: np.ndarray) -> None:
+    """A seed's eval: its errors.npz and (``fps``: method -> network FPS at batch 1) its results.json."""
     folder = seed_dirs(seed, Path("runs"), results)[1] / obj
     folder.mkdir(parents=True, exist_ok=True)
     np.savez(folder / "errors.npz", **methods)
+    if fps is not None:
+        (folder / "results.json").write_text(json.dumps({"methods": {k: {"fps_batch1": v} for k, v in fps.items()}}))
 
 
 def _frames(mean: float, n: int = 400, seed: int = 0) -> np.ndarray:
@@ -34,7 +38,8 @@ def test_targets_are_the_mean_over_seeds_with_a_paired_interval(tmp_path: Path) 
                                                                "seq": _method(4.0, fps1=59.0), "para-dof": _method(7.5)}}
     base = _frames(1.0)
     for seed, (b, p, q) in enumerate(((6.0, 5.0, 4.0), (6.0, 5.4, 4.2))):  # seed 1: a weaker para, so seeds matter
-        _errors(tmp_path, "mouse", seed, baseline=b * base, para=p * base, seq=q * base * _frames(1.0, seed=9 + seed))
+        _errors(tmp_path, "mouse", seed, {"seq": (59.0, 64.0)[seed]}, baseline=b * base, para=p * base,
+                seq=q * base * _frames(1.0, seed=9 + seed))
     lines, checks = object_section("mouse", res, {}, tmp_path)
     seq_mean = (4.0 * base * _frames(1.0, seed=9) + 4.2 * base * _frames(1.0, seed=10)) / 2
     want = seq_mean.mean() / (5.2 * base).mean()
@@ -42,7 +47,7 @@ def test_targets_are_the_mean_over_seeds_with_a_paired_interval(tmp_path: Path) 
     assert "(mean of 2 seeds; 4.00 / 5.00 mm at seed 0)" in checks[0]
     assert checks[1].startswith(f"| mouse | para / baseline <= 1 | {5.2 / 6.0:.3f} [{5.2 / 6.0:.3f}, {5.2 / 6.0:.3f}]")
     assert checks[1].endswith("| met (the whole interval) |")
-    assert "59 FPS | **missed**" in checks[2]
+    assert "| 62 FPS (median of the 2 seeds' evals: 59, 64) | met |" in checks[2]  # one eval beside other work: 59
     assert "| deep-L2S-para (free twists) | 5.00 | 5.40 | 5.20 |" in lines
     seq_row = next(row for row in lines if row.startswith("| deep-L2S-seq |"))
     assert seq_row.endswith(f"| {PAPER['mouse']['deep-L2S-seq']:.2f} |")  # the paper's real-data figure beside ours
