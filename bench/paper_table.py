@@ -31,6 +31,7 @@ import numpy as np
 
 from bench.stats import Ratio, paired_ratio
 from infer.evaluate import ERRORS
+from infer.report import swaps_cell
 from train.methods import METHODS, NAMES
 
 OBJECTS = ("mouse", "fish", "hand")
@@ -160,15 +161,16 @@ def object_section(obj: str, res: dict[str, Any], seq_rollins: dict[int, dict[st
     frame, :func:`all_in_view`) splits the ratios by whether every keypoint is in view."""
     table_set = res.get("table_set", "all")
     m = {name: {**r, **r["sets"][table_set]} for name, r in res["methods"].items()}  # the table's keypoint set only
+    chain = any(r.get("swapped") for r in res["methods"].values())  # head and tail read both ways
     lines = [f"## {obj}", "",
              f"Synthetic test split, {res['test_frames']} frames"
              + (" (the hand's keypoint set is NYU's 14 joints everywhere, as the paper's Table 7)" if table_set == "nyu14" else "")
              + ". Right-hand column: **the paper's figures on its real data set, another data set**: they show the trend, not a target. "
              "Network FPS: the network alone on prepared crops; pipeline FPS: detection, crops and network on full frames.",
              "",
-             "| method | ours: mean (mm) | median (mm) | full frames: mean over found (found) | network FPS b=1 | network FPS b=64 "
-             "| pipeline FPS b=1 | paper, real data (mm) |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| method | ours: mean (mm) | median (mm) | " + ("head and tail swapped | " if chain else "")
+             + "full frames: mean over found (found) | network FPS b=1 | network FPS b=64 | pipeline FPS b=1 | paper, real data (mm) |",
+             "|---|---|---|" + ("---|" if chain else "") + "---|---|---|---|---|"]
     for meth in NAMES:
         if meth not in m:
             continue
@@ -176,8 +178,9 @@ def object_section(obj: str, res: dict[str, Any], seq_rollins: dict[int, dict[st
         full = "-" if ff.get("mean_mm_found") is None else f"{ff['mean_mm_found']:.2f} ({ff['found']}/{ff['frames_with_object']})"
         pipe = ff.get("pipeline_fps_batch1")
         paper = PAPER[obj].get(METHODS[meth].paper or "")
-        lines.append(f"| {METHODS[meth].label} | {_f(r['mean_mm'])} | {_f(r['median_mm'])} | {full} | {r['fps_batch1']:.0f} | "
-                     f"{r['fps_batch64']:.0f} | {'-' if pipe is None else f'{pipe:.0f}'} | {_f(paper)} |")
+        lines.append(f"| {METHODS[meth].label} | {_f(r['mean_mm'])} | {_f(r['median_mm'])} | "
+                     + (f"{swaps_cell(r.get('swapped'))} | " if chain else "")
+                     + f"{full} | {r['fps_batch1']:.0f} | {r['fps_batch64']:.0f} | {'-' if pipe is None else f'{pipe:.0f}'} | {_f(paper)} |")
     others = [f"{k} {v:.2f}" for k, v in PAPER[obj].items() if k not in {x.paper for x in METHODS.values()}]
     lines += ["", f"Other methods in the paper's table (real data): {', '.join(others)}.", ""]
     rel = results.name + "/" + obj

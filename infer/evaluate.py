@@ -37,8 +37,9 @@ def _prepared(est: PoseEstimator, test_dir: Path, n: int, cache: dict[tuple, Pre
 
 
 def _method_result(est: PoseEstimator, crop: metrics.CropResult, data: Prepared, sets: dict[str, list[int]],
-                   full_dir: Path, full_limit: int, table_set: list[int]) -> dict[str, Any]:
+                   full_dir: Path, full_limit: int, table_set: list[int], gt: np.ndarray) -> dict[str, Any]:
     return {"sets": {name: metrics.summary(crop.dist, kps) for name, kps in sets.items()},
+            "swapped": metrics.swap_figures(crop.pred, gt, crop.dist[:, table_set].mean(1), list(est.skel.parents)),
             "per_keypoint_mm": crop.dist.mean(0).tolist(), "run": str(est.run),
             "fps_batch1": metrics.network_fps(est, data, 1), "fps_batch64": metrics.network_fps(est, data, 64),
             "full_frames": metrics.full_frames(est, full_dir, table_set, full_limit), "stages_reset": metrics.seq_resets(est.run)}
@@ -96,7 +97,7 @@ def evaluate(obj: str, runs: Path = Path("runs"), data: Path = Path("data"), out
     for m, est in ests.items():
         d = _prepared(est, test_dir, n, prepared)
         crops[m] = metrics.evaluate_crops(est, d, gt, m)
-        results["methods"][m] = _method_result(est, crops[m], d, sets, Path(data) / obj / "test_full", full_limit, table_set)
+        results["methods"][m] = _method_result(est, crops[m], d, sets, Path(data) / obj / "test_full", full_limit, table_set, gt)
     results["curve_range_mm"] = _pictures(folder, split, crops, ests, prepared, table_set, obj)
     titles = {"nyu14": "NYU-14 keypoints (the paper's Table 7 set)", "all": f"all {skel.num_keypoints} keypoints"}
     (folder / "report.md").write_text(markdown(results, {k: titles[k] for k in sets}, "seq" in ests))

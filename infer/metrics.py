@@ -45,6 +45,29 @@ def summary(dist: np.ndarray, keypoints: list[int]) -> dict[str, Any]:
             "max_mm_per_frame": dist[:, keypoints].max(1).tolist()}
 
 
+def is_chain(parents: list[int]) -> bool:
+    """Each keypoint's parent is the one before it (the mouse, the fish): the chain reads both ways."""
+    return list(parents) == list(range(-1, len(parents) - 1))
+
+
+def swapped(pred: np.ndarray, gt: np.ndarray, parents: list[int]) -> np.ndarray | None:
+    """Per frame (N,): does the prediction (N, T, 3) fit the truth better read backwards, keypoint t
+    as T-1-t: head and tail swapped? None unless the skeleton is a chain (:func:`is_chain`)."""
+    if not is_chain(parents):
+        return None
+    err = np.linalg.norm(pred - gt, axis=-1).mean(1)
+    return np.linalg.norm(pred[:, ::-1] - gt, axis=-1).mean(1) < err
+
+
+def swap_figures(pred: np.ndarray, gt: np.ndarray, err: np.ndarray, parents: list[int]) -> dict[str, float] | None:
+    """The fraction of frames with head and tail swapped (:func:`swapped`) and their share of the
+    sum of per-frame errors ``err`` (N,); None unless a chain."""
+    flip = swapped(pred, gt, parents)
+    if flip is None:
+        return None
+    return {"frames": float(flip.mean()), "error_share": float(err[flip].sum() / max(float(err.sum()), 1e-12))}
+
+
 def network_fps(est: PoseEstimator, data: Prepared, batch: int, repeats: int = 20) -> float:
     """Frames/s of the network alone on prepared crops at a batch size (median of timed repeats)."""
     reps = max(1, batch // max(len(data), 1) + 1)

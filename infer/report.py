@@ -17,8 +17,10 @@ def _full(ff: dict[str, Any]) -> str:
 
 def table(results: dict[str, Any], subset: str) -> list[str]:
     """Rows of the main table, on keypoint set ``subset`` (results["methods"][m]["sets"][subset])."""
-    head = ("| method | mean (mm) | median (mm) | worst frame (mm) | full frames: mean over found (found rate) | "
-            "network FPS b=1 | network FPS b=64 | pipeline FPS b=1 |")
+    chain = any(r.get("swapped") for r in results["methods"].values())
+    head = ("| method | mean (mm) | median (mm) | worst frame (mm) | "
+            + ("head and tail swapped: frames (share of the error) | " if chain else "")
+            + "full frames: mean over found (found rate) | network FPS b=1 | network FPS b=64 | pipeline FPS b=1 |")
     lines = [head, "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"]
     for m in NAMES:
         r = results["methods"].get(m)
@@ -26,9 +28,15 @@ def table(results: dict[str, Any], subset: str) -> list[str]:
             continue
         s, ff = r["sets"][subset], r.get("full_frames", {})
         pipe = ff.get("pipeline_fps_batch1")
-        lines.append(f"| {METHODS[m].label} | {s['mean_mm']:.2f} | {s['median_mm']:.2f} | {s['worst_mm']:.1f} | {_full(ff)} | "
-                     f"{r['fps_batch1']:.0f} | {r['fps_batch64']:.0f} | {'-' if pipe is None else f'{pipe:.0f}'} |")
+        lines.append(f"| {METHODS[m].label} | {s['mean_mm']:.2f} | {s['median_mm']:.2f} | {s['worst_mm']:.1f} | "
+                     + (f"{swaps_cell(r.get('swapped'))} | " if chain else "")
+                     + f"{_full(ff)} | {r['fps_batch1']:.0f} | {r['fps_batch64']:.0f} | {'-' if pipe is None else f'{pipe:.0f}'} |")
     return lines
+
+
+def swaps_cell(sw: dict[str, float] | None) -> str:
+    """Frames with head and tail swapped and their share of the error sum, as "4.8% (21% of the error)"."""
+    return "-" if not sw else f"{100 * sw['frames']:.1f}% ({100 * sw['error_share']:.0f}% of the error)"
 
 
 def markdown(results: dict[str, Any], sets: dict[str, str], has_seq: bool) -> str:

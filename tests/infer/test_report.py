@@ -7,7 +7,7 @@ import pytest
 
 import skeletons
 from infer.figures import curve_range
-from infer.metrics import summary, table_keypoints
+from infer.metrics import summary, swap_figures, swapped, table_keypoints
 from infer.report import markdown, table
 
 
@@ -45,3 +45,25 @@ def test_one_keypoint_set_per_table_and_found_rate_beside_full_frame_means() -> 
     md = markdown(_res(), {"nyu14": "NYU-14", "all": "all 23 keypoints"}, True)
     assert "## NYU-14" in md and "## all 23 keypoints" in md and "| deep-L2S-seq | 11.25 |" in md
     assert "2 of 23 stages reset to the identity by validation (stages 3, 7)." in md
+
+
+def test_swapped_frames_are_those_predicted_end_to_end_and_only_on_chains() -> None:
+    """Ten of 50 mouse-like predictions read tail first (the truth reversed, plus noise) are exactly the
+    frames flagged; their share of the error is the share of their errors computed by hand; a tree
+    (the hand) has no end to end."""
+    rng = np.random.default_rng(3)
+    gt = np.cumsum(rng.normal([20.0, 0, 0], 3.0, (50, 5, 3)), 1)  # chains along x, 20 mm bones
+    pred = gt + rng.normal(0, 1.0, gt.shape)
+    flip = np.zeros(50, bool)
+    flip[rng.choice(50, 10, replace=False)] = True
+    pred[flip] = pred[flip, ::-1]
+    parents = list(skeletons.load("mouse").parents)
+    np.testing.assert_array_equal(swapped(pred, gt, parents), flip)
+    dist = np.linalg.norm(pred - gt, axis=-1)
+    sw = swap_figures(pred, gt, dist.mean(1), parents)
+    assert sw["frames"] == pytest.approx(0.2) and sw["error_share"] == pytest.approx(dist[flip].mean(1).sum() / dist.mean(1).sum())
+    assert swapped(pred, gt, list(skeletons.load("hand").parents)) is None
+    res = _res()
+    res["methods"]["seq"]["swapped"] = {"frames": 0.048, "error_share": 0.21}
+    assert "| 4.8% (21% of the error) |" in table(res, "nyu14")[2]
+    assert "swapped" not in table(_res(), "nyu14")[0]  # no column without a chain
