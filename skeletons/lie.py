@@ -60,21 +60,40 @@ def _series(theta2: torch.Tensor, coeffs: tuple[float, ...]) -> torch.Tensor:
     return out
 
 
+_CONSTANTS = {  # name -> its values, built once per dtype and device by _constant
+    "taylor": lambda: [[(-1) ** k / math.factorial(2 * k + j + 1) for k in range(6)] for j in range(3)],
+    "eye3": lambda: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+    "bottom": lambda: [[0.0, 0.0, 0.0, 1.0]],  # the last row of a rigid transform
+}
+_CACHE: dict[tuple[str, torch.dtype, torch.device], torch.Tensor] = {}
+
+
+def _constant(name: str, like: torch.Tensor) -> torch.Tensor:
+    """A constant of :data:`_CONSTANTS` in ``like``'s dtype and on its device, made once: "taylor"
+    (3, 6) holds the Taylor coefficients in theta2 of sin t / t, (1 - cos t) / t^2 and
+    (t - sin t) / t^3 (row j, term k: (-1)^k / (2k + j + 1)!). A batch-1 seq stage's time goes to
+    small ops like building these."""
+    key = (name, like.dtype, like.device)
+    if key not in _CACHE:
+        _CACHE[key] = torch.tensor(_CONSTANTS[name](), dtype=like.dtype, device=like.device)
+    return _CACHE[key]
+
+
 def _coefficients(theta2: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """a = sin t / t, b = (1 - cos t) / t^2, c = (t - sin t) / t^3, safe at t = 0."""
+    """a = sin t / t, b = (1 - cos t) / t^2, c = (t - sin t) / t^3, safe at t = 0: the closed forms,
+    or below ``_SMALL`` their Taylor series (the three evaluated together by Horner's rule: one
+    op per term for all three)."""
     small = theta2 < _SMALL**2
     t2 = torch.where(small, torch.ones_like(theta2), theta2)  # keeps the closed forms finite
     t = torch.sqrt(t2)
-    a_closed, b_closed, c_closed = torch.sin(t) / t, (1 - torch.cos(t)) / t2, (t - torch.sin(t)) / (t2 * t)
-    f = math.factorial
-    a_ser = _series(theta2, tuple((-1) ** k / f(2 * k + 1) for k in range(6)))
-    b_ser = _series(theta2, tuple((-1) ** k / f(2 * k + 2) for k in range(6)))
-    c_ser = _series(theta2, tuple((-1) ** k / f(2 * k + 3) for k in range(6)))
-    return (
-        torch.where(small, a_ser, a_closed),
-        torch.where(small, b_ser, b_closed),
-        torch.where(small, c_ser, c_closed),
-    )
+    sin_t = torch.sin(t)
+    closed = torch.stack([sin_t / t, (1 - torch.cos(t)) / t2, (t - sin_t) / (t2 * t)], -1)
+    co = _constant("taylor", theta2)
+    x = theta2[..., None]
+    series = co[:, -1].expand(*theta2.shape, 3)
+    for k in range(co.shape[1] - 2, -1, -1):
+        series = series * x + co[:, k]
+    return torch.where(small[..., None], series, closed).unbind(-1)
 
 
 def so3_exp(w: torch.Tensor) -> torch.Tensor:
@@ -100,14 +119,12 @@ def exp(xi: torch.Tensor) -> torch.Tensor:
     a, b, c = _coefficients((w * w).sum(-1))
     k = skew(w)
     k2 = k @ k
-    eye = torch.eye(3, dtype=xi.dtype, device=xi.device)
+    eye = _constant("eye3", xi)
     rot = eye + a[..., None, None] * k + b[..., None, None] * k2
     jac = eye + b[..., None, None] * k + c[..., None, None] * k2
     t = (jac @ nu[..., None])[..., 0]
     top = torch.cat([rot, t[..., None]], -1)
-    bottom = torch.zeros_like(top[..., :1, :])
-    bottom[..., 0, 3] = 1
-    return torch.cat([top, bottom], -2)
+    return torch.cat([top, _constant("bottom", xi).expand(*top.shape[:-2], 1, 4)], -2)
 
 
 def so3_log(rot: torch.Tensor) -> torch.Tensor:
