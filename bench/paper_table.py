@@ -31,7 +31,7 @@ import numpy as np
 
 from bench.stats import Ratio, paired_ratio
 from infer.evaluate import ERRORS
-from infer.report import swaps_cell
+from infer.report import has_swaps, swaps_cell
 from train.methods import METHODS, NAMES
 
 OBJECTS = ("mouse", "fish", "hand")
@@ -161,7 +161,7 @@ def object_section(obj: str, res: dict[str, Any], seq_rollins: dict[int, dict[st
     frame, :func:`all_in_view`) splits the ratios by whether every keypoint is in view."""
     table_set = res.get("table_set", "all")
     m = {name: {**r, **r["sets"][table_set]} for name, r in res["methods"].items()}  # the table's keypoint set only
-    chain = any(r.get("swapped") for r in res["methods"].values())  # head and tail read both ways
+    chain = has_swaps(res["methods"])
     lines = [f"## {obj}", "",
              f"Synthetic test split, {res['test_frames']} frames"
              + (" (the hand's keypoint set is NYU's 14 joints everywhere, as the paper's Table 7)" if table_set == "nyu14" else "")
@@ -189,16 +189,17 @@ def object_section(obj: str, res: dict[str, Any], seq_rollins: dict[int, dict[st
               f"seq refining para keypoint by keypoint, the frame it improved most: ![seq]({rel}/seq_refinement.png)", "",
               f"Worst frames per method: ![worst]({rel}/worst.png)", ""]
     errs = seed_errors(obj, results)
-    lines += seeds_section(errs, seq_rollins) + view_section(errs, in_view)
+    views = view_rows(errs, in_view)
+    lines += seeds_section(errs, seq_rollins) + view_lines(views)
+    seen = next((v for v in views if v.label == IN_VIEW), None)
     checks = []
     for a, b, limit, what in (("seq", "para", SEQ_GAIN, f"seq / para <= {SEQ_GAIN}"), ("para", "baseline", 1.0, "para / baseline <= 1")):
         r = ratio_over_seeds(errs, a, b)
         if r is not None:
-            seen = None if in_view is None or len(view_section(errs, in_view)) == 0 else ratio_over_seeds(
-                {s: {k: e[in_view] for k, e in d.items()} for s, d in errs.items()}, a, b)
+            in_r = None if seen is None else seen.ratios[(a, b)]
             checks.append(f"| {obj} | {what} | {r} (mean of {r.seeds} seed{'s' * (r.seeds > 1)}; "
                           f"{m[a]['mean_mm']:.2f} / {m[b]['mean_mm']:.2f} mm at seed 0"
-                          + ("" if seen is None else f"; {seen.value:.3f} on the {int(in_view.sum())} frames with every keypoint in view")
+                          + ("" if in_r is None else f"; {in_r.value:.3f} on the {seen.n} frames with every keypoint in view")
                           + f") | {_verdict(r, limit)} |")
     fps = seed_fps(obj, results, "seq")
     if fps:
@@ -251,24 +252,54 @@ def all_in_view(res: dict[str, Any], test_dir: Path) -> np.ndarray | None:
     return vis[:, [names.index(n) for n in res["sets"][res.get("table_set", "all")]]].all(1)
 
 
-def view_section(errs: dict[int, dict[str, np.ndarray]], in_view: np.ndarray | None) -> list[str]:
+IN_VIEW = "every keypoint in view"
+TARGET_PAIRS = (("seq", "para"), ("para", "baseline"))  # the targets' ratios
+
+
+@dataclass(frozen=True)
+class ViewRow:
+    """Test frames of one kind (every keypoint in view, or one hidden): their count, the mean of
+    baseline, para and seq over the seeds, and the ratios of :data:`TARGET_PAIRS`."""
+
+    label: str
+    n: int
+    means: list[float | None]
+    ratios: dict[tuple[str, str], Ratio | None]
+
+
+def view_rows(errs: dict[int, dict[str, np.ndarray]], in_view: np.ndarray | None) -> list[ViewRow]:
     """The targets' ratios apart on frames with every keypoint in view and on frames with one hidden
-    (behind the body or the arena), over the same seeds: a local patch cannot show a hidden keypoint."""
+    (behind the body or the arena), over the same seeds: a local patch cannot show a hidden keypoint.
+    None of them without a mask that fits every seed's errors."""
     if in_view is None or not errs or any(len(e) != len(in_view) for d in errs.values() for e in d.values()):
         return []
-    lines = ["The same seeds, test frames apart by whether every keypoint of the table's set is in view "
-             "(a keypoint behind the body or a wall is hidden; seq's local patches cannot show it):", "",
-             "| frames | n | baseline (mm) | para (mm) | seq (mm) | seq / para | para / baseline |", "|---|---|---|---|---|---|---|"]
-    for label, mask in (("every keypoint in view", in_view), ("a keypoint hidden", ~in_view)):
+    rows = []
+    for label, mask in ((IN_VIEW, in_view), ("a keypoint hidden", ~in_view)):
         if mask.sum() < 2:
             continue
         sub = {s: {m: e[mask] for m, e in d.items()} for s, d in errs.items()}
         means = [np.mean([sub[s][m].mean() for s in sub if m in sub[s]]) if any(m in sub[s] for s in sub) else None
                  for m in ("baseline", "para", "seq")]
-        ratios = [ratio_over_seeds(sub, a, b) for a, b in (("seq", "para"), ("para", "baseline"))]
-        lines.append(f"| {label} | {int(mask.sum())} | " + " | ".join(_f(m) for m in means) + " | "
-                     + " | ".join("-" if r is None else str(r) for r in ratios) + " |")
+        rows.append(ViewRow(label, int(mask.sum()), means, {(a, b): ratio_over_seeds(sub, a, b) for a, b in TARGET_PAIRS}))
+    return rows
+
+
+def view_lines(rows: list[ViewRow]) -> list[str]:
+    """RESULTS.md's table of :func:`view_rows` (nothing without rows)."""
+    if not rows:
+        return []
+    lines = ["The same seeds, test frames apart by whether every keypoint of the table's set is in view "
+             "(a keypoint behind the body or a wall is hidden; seq's local patches cannot show it):", "",
+             "| frames | n | baseline (mm) | para (mm) | seq (mm) | seq / para | para / baseline |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r.label} | {r.n} | " + " | ".join(_f(m) for m in r.means) + " | "
+                     + " | ".join("-" if q is None else str(q) for q in (r.ratios[p] for p in TARGET_PAIRS)) + " |")
     return lines + [""]
+
+
+def view_section(errs: dict[int, dict[str, np.ndarray]], in_view: np.ndarray | None) -> list[str]:
+    """:func:`view_lines` of :func:`view_rows`."""
+    return view_lines(view_rows(errs, in_view))
 
 
 def twists_section(all_res: dict[str, dict[str, Any]]) -> list[str]:

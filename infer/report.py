@@ -17,7 +17,7 @@ def _full(ff: dict[str, Any]) -> str:
 
 def table(results: dict[str, Any], subset: str) -> list[str]:
     """Rows of the main table, on keypoint set ``subset`` (results["methods"][m]["sets"][subset])."""
-    chain = any(r.get("swapped") for r in results["methods"].values())
+    chain = has_swaps(results["methods"])
     head = ("| method | mean (mm) | median (mm) | worst frame (mm) | "
             + ("head and tail swapped: frames (share of the error) | " if chain else "")
             + "full frames: mean over found (found rate) | network FPS b=1 | network FPS b=64 | pipeline FPS b=1 |")
@@ -32,6 +32,11 @@ def table(results: dict[str, Any], subset: str) -> list[str]:
                      + (f"{swaps_cell(r.get('swapped'))} | " if chain else "")
                      + f"{_full(ff)} | {r['fps_batch1']:.0f} | {r['fps_batch64']:.0f} | {'-' if pipe is None else f'{pipe:.0f}'} |")
     return lines
+
+
+def has_swaps(methods: dict[str, dict[str, Any]]) -> bool:
+    """Whether the results carry head-and-tail swap figures (a chain skeleton's): the column shows."""
+    return any(r.get("swapped") for r in methods.values())
 
 
 def swaps_cell(sw: dict[str, float] | None) -> str:
