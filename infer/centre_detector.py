@@ -10,9 +10,9 @@ quarter cube): whatever does not move cannot be the peak.
 
 from __future__ import annotations
 
-import warnings
 import weakref
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import cv2
@@ -21,13 +21,13 @@ import torch
 from torch.nn import functional as F
 
 from infer.detect import DEPTH_RANGE_MM, Detection, Target, floor_margin
+from infer.runtime import Compiled
 from synth.camera import Intrinsics
 from train.detector import OUT_STRIDE, CentreNet, DetectorConfig, GridMap, decode, grid_input, load_detector, pad4
 
 WINDOW_CELLS = 0.5  # the depth at a peak: over frame pixels within this many grid cells of it
 NEAR_QUANTILE = 25  # ... this percentile of their depths (the body, not the floor beside it)
 PEAK_CELLS = 2  # heatmap peaks (proposals) are local maxima over this many output cells around them
-MAX_GRAPHS = 8  # grid shapes (one per camera) kept traced and frozen; others run eagerly
 
 
 def centre_from_peak(depth_mm: np.ndarray, k: Intrinsics, uv: np.ndarray, radius_px: float,
@@ -55,32 +55,27 @@ class CentreDetector:
     model: CentreNet
     target: Target
     run: Path | None = None
+    backend: str = "onnxruntime"  # what runs the network (:mod:`infer.runtime`)
     _bg: tuple[weakref.ref, Intrinsics, np.ndarray] | None = field(default=None, repr=False)
-    _graphs: dict[tuple[int, ...], torch.jit.ScriptModule] = field(default_factory=dict, repr=False)
+
+    @cached_property
+    def net(self) -> Compiled:
+        """The network as :mod:`infer.runtime` runs it, built at first use."""
+        return Compiled(self.model, self.backend, f"detector {self.run}")
 
     @classmethod
-    def load(cls, run: str | Path, target: Target) -> CentreDetector:
+    def load(cls, run: str | Path, target: Target, backend: str = "onnxruntime") -> CentreDetector:
         cfg, model = load_detector(run)
         if abs(cfg.cube_mm - target.cube_mm) > 1e-6:
             raise ValueError(f"detector {run}: trained for a {cfg.cube_mm:g} mm cube, the pose run uses {target.cube_mm:g} mm")
-        return cls(cfg, model, target, Path(run))
+        return cls(cfg, model, target, Path(run), backend)
 
     @torch.no_grad()
     def heatmap(self, depth_mm: np.ndarray, k: Intrinsics) -> tuple[torch.Tensor, GridMap]:
         """The network output (3, H', W') on a frame (H, W) mm, and the frame's grid map."""
         gm = GridMap.of(k, self.cfg.grid_focal)
         x = pad4(torch.from_numpy(grid_input(depth_mm, gm, self.cfg.cube_mm, self.cfg.depth_clip, self.cfg.window, self.cfg.local))[None])
-        return self.graph(x)(x)[0], gm
-
-    def graph(self, x: torch.Tensor) -> torch.nn.Module:
-        """The network traced and frozen (batch norm folded) for this input shape: the same ops,
-        about 1.5x faster at batch 1 on a CPU."""
-        key = tuple(x.shape)
-        if key not in self._graphs and len(self._graphs) < MAX_GRAPHS:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # torch.jit's deprecation notices; the estimator traces alike
-                self._graphs[key] = torch.jit.optimize_for_inference(torch.jit.trace(self.model, (x,), check_trace=False))
-        return self._graphs.get(key, self.model)
+        return self.net(x)[0], gm
 
     def moving(self, depth_mm: np.ndarray, background: np.ndarray, k: Intrinsics, gm: GridMap, shape: tuple[int, int]) -> torch.Tensor:
         """Output cells (H', W') where the frame is nearer than ``background`` by more than the noise,

@@ -9,7 +9,6 @@ and a confidence (the verifier's probability, else :mod:`infer.confidence`).
 
 from __future__ import annotations
 
-import warnings
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -21,13 +20,13 @@ import torch
 from infer.centre_detector import CentreDetector
 from infer.confidence import confidence
 from infer.detect import Detection, Grid, Plane, Target, detect, floor_plane, make_grid
+from infer.runtime import Compiled
 from infer.verify import Proposal, Verifier, distinct, proposals
 from synth.camera import Intrinsics
 from train.data import floor_of
 from train.preprocess import denormalize_joints, object_crop, refine_center
 from train.run import load_model
 
-MAX_GRAPHS = 12  # traced input shapes kept per estimator (the tracker pads batches to powers of two); other shapes run eagerly
 # Full frames: after the first estimate, crop again around its keypoint centroid (training crops are
 # centred on the true one) and estimate again. The detected centre of a hand is pulled towards the
 # forearm (median 40 mm off): test_full mean, para, 100 frames, 0 -> 1 pass: hand 49.4 -> 21.8 mm,
@@ -142,48 +141,36 @@ class PoseEstimator:
     """Load a run (para, seq with its para, or any other method) and estimate poses."""
 
     def __init__(self, run: Path, cfg, skel, model: torch.nn.Module, cube_mm: float, recentre: int = RECENTRE,
-                 detector: Path | None = None, verifier: Path | None = None):
+                 detector: Path | None = None, verifier: Path | None = None, backend: str = "onnxruntime"):
         self.run, self.cfg, self.skel, self.model, self.cube_mm = run, cfg, skel, model.eval(), cube_mm
         self.floor, self.recentre = floor_of(cfg), recentre
         self.target = Target.of(skel, cube_mm, cfg.gate_mm)
-        self.centre = None if detector is None else CentreDetector.load(detector, self.target)
-        self.verifier = None if verifier is None else Verifier.load(verifier, self.target)
-        self.graphs: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
+        self.centre = None if detector is None else CentreDetector.load(detector, self.target, backend)
+        self.verifier = None if verifier is None else Verifier.load(verifier, self.target, backend)
+        self.net = Compiled(self.model, backend, f"{run}: pose network")
         self._background: tuple[weakref.ref, Intrinsics, Grid, Plane | None] | None = None
 
     @classmethod
     def load(cls, run_dir: str | Path, recentre: int = RECENTRE, detector: str | Path | None = "auto",
-             verifier: str | Path | None = "auto") -> PoseEstimator:
+             verifier: str | Path | None = "auto", backend: str = "onnxruntime") -> PoseEstimator:
         """``recentre``: passes that re-centre the cube on the estimate (see :meth:`estimate_batch`);
         ``detector``: which proposes the object (:func:`find_detector`: "geometric", "auto" or a
         learned detector's run folder); ``verifier``: which judges the proposals
-        (:func:`find_verifier`: None, "auto" or a verifier's run folder)."""
+        (:func:`find_verifier`: None, "auto" or a verifier's run folder); ``backend``: what runs the
+        networks (:mod:`infer.runtime`: "onnxruntime" or "torch")."""
         run = Path(run_dir)
         cfg, skel, model, cube = load_model(run)
-        return cls(run, cfg, skel, model, cube, recentre, find_detector(run, detector), find_verifier(run, verifier))
+        return cls(run, cfg, skel, model, cube, recentre, find_detector(run, detector), find_verifier(run, verifier), backend)
 
     @torch.no_grad()
     def predict_crops(self, images: torch.Tensor, centers: torch.Tensor) -> np.ndarray:
         """Normalised crops (B, 1, R, R) and their centres (B, 3) mm -> keypoints (B, T, 3) mm."""
-        out = self.graph(images, centers)(images, centers)
-        return denormalize_joints(out.double(), centers.double(), self.cube_mm).numpy()
+        return denormalize_joints(self.net(images, centers).double(), centers.double(), self.cube_mm).numpy()
 
     def predict_batch(self, crops: Sequence[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
         """(network input, centre mm) pairs -> keypoints (B, T, 3) mm."""
         images = torch.from_numpy(np.stack([c[0] for c in crops]))[:, None]
         return self.predict_crops(images, torch.from_numpy(np.stack([c[1] for c in crops])).float())
-
-    def graph(self, images: torch.Tensor, centers: torch.Tensor) -> torch.nn.Module:
-        """The model traced and frozen for this input shape (seq's 21-23 small stages run ~2.5x
-        faster at batch 1 without Python between ops); the same ops, so the same output."""
-        key = tuple(images.shape)
-        if key not in self.graphs:
-            if len(self.graphs) >= MAX_GRAPHS:
-                return self.model
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", torch.jit.TracerWarning)
-                self.graphs[key] = torch.jit.freeze(torch.jit.trace(self.model, (images, centers), check_trace=False))
-        return self.graphs[key]
 
     def background_model(self, background: np.ndarray, k: Intrinsics, shape: tuple[int, int]) -> tuple[Grid, Plane | None]:
         """The background's detection grid and floor plane (top view), made once per background array."""
@@ -206,11 +193,25 @@ class PoseEstimator:
         if not learned:
             return self.geometric(d, k, background)
         if self.verifier is not None:
-            props = proposals(d, k, self.centre, self.geometric(d, k, background), background, self.verifier.cfg.top)
-            return self.verifier.choose(d, k, self.refined(d, k, props))
+            return self.verified(d, k, background)
         if self.centre is not None:
             return self.centre.detect(d, k, background)
         return self.geometric(d, k, background)
+
+    def verified(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
+        """The verifier's choice among the heatmap's peaks and the geometric blob, the geometric
+        detector run only when no peak clears the verifier's own threshold (it costs several times
+        the heatmap). Otherwise the choice of all of them judged together: the geometric blob either
+        joins a peak (both agree: the lower threshold) or stands as one more candidate."""
+        v = self.verifier
+        heat = self.refined(d, k, proposals(d, k, self.centre, None, background, v.cfg.top))
+        probs = v.probabilities(d, k, [c for c, _ in heat])
+        if len(heat) and probs.max() >= v.cfg.threshold:
+            return v.choose(d, k, heat, probs)
+        both = distinct(heat + self.refined(d, k, proposals(d, k, None, self.geometric(d, k, background))), DISTINCT * self.cube_mm)
+        if len(both) > len(heat):  # the geometric blob is a candidate of its own
+            probs = np.concatenate([probs, v.probabilities(d, k, [both[-1][0]])])
+        return v.choose(d, k, both, probs)
 
     def geometric(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
         """The geometric detector (:mod:`infer.detect`) on a checked frame, with the background's

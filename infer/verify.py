@@ -9,22 +9,19 @@ likeliest score in the reason. The score is the estimate's presence probability.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 import torch
-from torch.nn import functional as F
 
 from infer.centre_detector import CentreDetector
 from infer.detect import Detection, Plane, Target
+from infer.runtime import Compiled
 from synth.camera import Intrinsics
 from train.verifier import CropNet, VerifierConfig, load_verifier, verifier_input
-
-MAX_GRAPHS = 12  # batch sizes kept traced
-BATCH_STEP = 8  # batches are padded to a multiple of this (one graph for a frame's proposals)
 
 
 @dataclass(frozen=True)
@@ -75,14 +72,19 @@ class Verifier:
     cfg: VerifierConfig
     model: CropNet
     run: Path | None = None
-    _graphs: dict[int, torch.jit.ScriptModule] = field(default_factory=dict, repr=False)
+    backend: str = "onnxruntime"  # what runs the network (:mod:`infer.runtime`)
+
+    @cached_property
+    def net(self) -> Compiled:
+        """The network as :mod:`infer.runtime` runs it, built at first use."""
+        return Compiled(self.model, self.backend, f"verifier {self.run}")
 
     @classmethod
-    def load(cls, run: str | Path, target: Target) -> Verifier:
+    def load(cls, run: str | Path, target: Target, backend: str = "onnxruntime") -> Verifier:
         cfg, model = load_verifier(run)
         if abs(cfg.cube_mm - target.cube_mm) > 1e-6:
             raise ValueError(f"verifier {run}: trained for a {cfg.cube_mm:g} mm cube, the pose run uses {target.cube_mm:g} mm")
-        return cls(cfg, model, Path(run))
+        return cls(cfg, model, Path(run), backend)
 
     def probabilities(self, depth_mm: np.ndarray, k: Intrinsics, centres: list[np.ndarray]) -> np.ndarray:
         """The probability (N,) that the cube at each centre (3,) mm of one frame holds the object."""
@@ -94,25 +96,15 @@ class Verifier:
         if not len(centres):
             return np.zeros(0)
         x = torch.from_numpy(np.stack([verifier_input(d, k, c, self.cfg) for d, c in zip(frames, centres, strict=True)]))
-        n = len(x)
-        x = F.pad(x, (0, 0, 0, 0, 0, 0, 0, -n % BATCH_STEP))  # few batch sizes, few traced graphs
-        return torch.sigmoid(self.graph(x)(x))[:n].double().numpy()
+        return torch.sigmoid(self.net(x)).double().numpy()
 
-    def graph(self, x: torch.Tensor) -> torch.nn.Module:
-        """The network traced and frozen for this batch size (up to :data:`MAX_GRAPHS` of them): the
-        same ops, without Python between them."""
-        n = len(x)
-        if n not in self._graphs and len(self._graphs) < MAX_GRAPHS:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                self._graphs[n] = torch.jit.optimize_for_inference(torch.jit.trace(self.model, (x,), check_trace=False))
-        return self._graphs.get(n, self.model)
-
-    def choose(self, depth_mm: np.ndarray, k: Intrinsics, refined: list[tuple[np.ndarray, Proposal]]) -> Detection:
-        """The likeliest refined proposal as the detection, or not found with the reason."""
+    def choose(self, depth_mm: np.ndarray, k: Intrinsics, refined: list[tuple[np.ndarray, Proposal]],
+               probs: np.ndarray | None = None) -> Detection:
+        """The likeliest refined proposal as the detection, or not found with the reason; ``probs``:
+        their probabilities (:meth:`probabilities`) when already known."""
         if not refined:
             return Detection(None, "no candidate: neither the heatmap nor the geometric detector proposed one")
-        p = self.probabilities(depth_mm, k, [c for c, _ in refined])
+        p = self.probabilities(depth_mm, k, [c for c, _ in refined]) if probs is None else probs
         best = int(np.argmax(p))
         c, prop = refined[best]
         thr = self.cfg.threshold_agreed if prop.agreed else self.cfg.threshold

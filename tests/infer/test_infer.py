@@ -130,22 +130,26 @@ def test_predict_cli_reads_16bit_png(runs: Path, tiny_data: Path, tmp_path: Path
     assert "expected a 16-bit depth PNG" in capsys.readouterr().err
 
 
-def test_traced_graphs_give_the_eager_models_keypoints(runs: Path) -> None:
+@pytest.mark.parametrize("backend", ["onnxruntime", "torch"])
+def test_compiled_networks_give_the_eager_models_keypoints(runs: Path, backend: str) -> None:
+    """seq's network through ONNX Runtime (one session for every batch size) or torch's traced
+    graphs (one per shape) gives the eager model's keypoints on inputs it was not built on."""
     import torch
 
-    est = PoseEstimator.load(runs / "mouse" / "seq-tiny")
+    est = PoseEstimator.load(runs / "mouse" / "seq-tiny", backend=backend)
     torch.manual_seed(3)
     for p in est.model.stages.parameters():  # trained stages may be near zero: make every stage act
         p.data.add_(0.05 * torch.randn_like(p))
     px = est.cfg.model_px  # seq: its fine crop
     for b in (1, 5):
         images, centers = torch.rand(b, 1, px, px) * 2 - 1, torch.tensor([[5.0, -3.0, 650.0]]).repeat(b, 1)
-        est.predict_crops(images, centers)  # traces on this input...
-        other = torch.rand(b, 1, px, px) * 2 - 1  # ...and is checked on another
+        est.predict_crops(images, centers)  # built on this input...
+        other = torch.rand(b, 1, px, px) * 2 - 1  # ...and checked on another
         with torch.no_grad():
             eager = est.model(other, centers).double() * est.cube_mm / 2 + centers.double()[:, None]
         assert np.abs(est.predict_crops(other, centers) - eager.numpy()).max() < 1e-3  # mm
-    assert len(est.graphs) == 2
+    assert not est.net.fell_back
+    assert (len(est.net.sessions), len(est.net.graphs)) == ((1, 0) if backend == "onnxruntime" else (0, 2))
 
 
 def test_calls_per_second_leaves_out_a_graph_s_slow_first_calls():

@@ -6,14 +6,15 @@ floor, wall tops and body) choosing the body over the wall top it is also offere
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 import torch
 
-from infer.detect import Target
-from infer.estimator import VERIFIER_RUN, find_verifier
-from infer.verify import Proposal, Verifier, distinct
+from infer.detect import Detection, Target
+from infer.estimator import VERIFIER_RUN, PoseEstimator, find_verifier
+from infer.verify import Proposal, Verifier, distinct, proposals
 from synth.camera import Intrinsics
 from tests.infer.test_centre_detector import CUBE, REACH, SMALL, scene
 from train.verifier import (
@@ -143,3 +144,53 @@ def test_a_verifier_for_another_cube_is_refused(tmp_path: Path):
     save_json(tmp_path / "config.json", {**CFG.__dict__, "width": 8, "cube_mm": 50.0})
     with pytest.raises(ValueError, match="trained for a 50 mm cube, the pose run uses 150 mm"):
         Verifier.load(tmp_path, Target("top", CUBE, 0.0, REACH))
+
+
+class _ByX(Verifier):
+    """The real choice and thresholds over a stub network: each centre's probability by its x (mm)."""
+
+    def __init__(self, probs: dict[float, float]):
+        super().__init__(VerifierConfig(cube_mm=100.0, threshold=0.9, threshold_agreed=0.5), None)
+        self.probs = probs
+
+    def probabilities_in(self, frames, k, centres) -> np.ndarray:
+        return np.array([self.probs[float(c[0])] for c in centres])
+
+
+class _Proposers:
+    """What PoseEstimator.verified asks of its estimator: heatmap peaks, a geometric blob (counted), refinement."""
+
+    cube_mm = 100.0
+    refined, verified = PoseEstimator.refined, PoseEstimator.verified
+
+    def __init__(self, peaks: list[float], blob: float | None, probs: dict[float, float]):
+        self.centre = SimpleNamespace(peaks=lambda d, k, bg, top: [(0.5, np.array([x, 0.0, 700.0])) for x in peaks])
+        self.blob = Detection(None if blob is None else np.array([blob, 0.0, 700.0]), "no blob")
+        self.verifier, self.geometric_calls = _ByX(probs), 0
+
+    def refine(self, d, k, c) -> np.ndarray:
+        return np.asarray(c, np.float64)
+
+    def geometric(self, d, k, background=None) -> Detection:
+        self.geometric_calls += 1
+        return self.blob
+
+
+@pytest.mark.parametrize("peaks, blob, probs, found_x, calls", [
+    ([0.0, 50.0], 90.0, {0.0: 0.95, 50.0: 0.2, 90.0: 0.99}, 0.0, 0),  # a peak clears the threshold: no geometric run
+    ([0.0, 50.0], 5.0, {0.0: 0.6, 50.0: 0.2}, 0.0, 1),  # the blob joins the first peak: both agree, the lower threshold
+    ([0.0], 60.0, {0.0: 0.6, 60.0: 0.95}, 60.0, 1),  # the blob on its own is the likeliest
+    ([0.0], 60.0, {0.0: 0.6, 60.0: 0.7}, None, 1),  # nothing clears its threshold
+    ([], None, {}, None, 1),
+])
+def test_the_geometric_detector_runs_only_when_no_heatmap_peak_clears_the_verifier(peaks, blob, probs, found_x, calls):
+    """Where it runs, the choice is the verifier's over every proposal at once (the oracle: choose() on all of them)."""
+    d, k = np.zeros((8, 8), np.float32), SMALL
+    est = _Proposers(peaks, blob, probs)
+    got = est.verified(d, k)
+    assert est.geometric_calls == calls
+    assert got.found == (found_x is not None) and (found_x is None or got.center[0] == found_x)
+    if calls:
+        every = est.refined(d, k, proposals(d, k, est.centre, est.blob))
+        want = est.verifier.choose(d, k, every)
+        assert (want.found, want.score) == (got.found, got.score) and (not want.found or (want.center == got.center).all())

@@ -1,0 +1,104 @@
+"""The trained networks at inference, run by ONNX Runtime: on a CPU it runs these small nets at
+batch 1 1.5-2x (pose nets) to 3-7x (verifier, centre detector) faster than torch's traced graphs
+(one thread each, same run, the fast preset's runs of mouse, fish and hand).
+
+A :class:`Compiled` network is exported once per input shape (the batch left free, so one session
+serves every batch size), checked against torch on the example it was exported with, and run from
+numpy. Where export fails or the check does not hold, it says so once and runs the torch graph
+(traced and frozen) instead: the same outputs either way, to float rounding.
+"""
+
+from __future__ import annotations
+
+import io
+import warnings
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+BACKENDS = ("onnxruntime", "torch")
+TOLERANCE = 1e-4  # largest difference to torch on the export example, relative to the output's scale
+MAX_SHAPES = 12  # input shapes (without the batch) kept per network; others run eagerly in torch
+
+
+def session_options(threads: int):
+    """ONNX Runtime options for ``threads`` intra-op threads (as torch's), sequential across ops."""
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    opts.log_severity_level = 3  # warnings about unused initialisers are not the user's business
+    return opts
+
+
+def onnx_bytes(module: nn.Module, examples: Sequence[torch.Tensor]) -> bytes:
+    """``module`` exported to ONNX (opset 17) with inputs ``in0, in1, ...`` and a free batch axis."""
+    names = [f"in{i}" for i in range(len(examples))]
+    buf = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation and tracer notices
+        torch.onnx.export(module, tuple(examples), buf, input_names=names, output_names=["out"], opset_version=17,
+                          dynamo=False, dynamic_axes={**{n: {0: "batch"} for n in names}, "out": {0: "batch"}})
+    return buf.getvalue()
+
+
+class Compiled:
+    """``module`` (eval mode) as a callable on tensors -> tensor, through ``backend``."""
+
+    def __init__(self, module: nn.Module, backend: str = "onnxruntime", name: str = "network"):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend {backend!r}: expected one of {BACKENDS}")
+        self.module, self.backend, self.name = module.eval(), backend, name
+        self.sessions: dict[tuple, tuple[object, list[str]]] = {}  # (shape without batch, threads) -> session, its inputs
+        self.graphs: dict[tuple, torch.jit.ScriptModule] = {}  # full input shapes -> torch graph (torch backend, fallback)
+        self.fell_back = ""  # why ONNX Runtime is not used, once it was tried and failed
+
+    @torch.no_grad()
+    def __call__(self, *inputs: torch.Tensor) -> torch.Tensor:
+        if self.backend == "onnxruntime" and not self.fell_back:
+            key = (tuple(tuple(x.shape[1:]) for x in inputs), torch.get_num_threads())
+            got = self.sessions.get(key) or (self._session(key, inputs) if len(self.sessions) < MAX_SHAPES else None)
+            if got is not None:
+                sess, names = got
+                feed = {n: x.numpy() for n, x in zip(self._names(inputs), inputs, strict=True) if n in names}
+                return torch.from_numpy(sess.run(None, feed)[0])
+        return self._graph(inputs)(*inputs)
+
+    @staticmethod
+    def _names(inputs: Sequence[torch.Tensor]) -> list[str]:
+        return [f"in{i}" for i in range(len(inputs))]
+
+    def _session(self, key: tuple, inputs: Sequence[torch.Tensor]) -> tuple[object, list[str]] | None:
+        """Export for this input shape, check against torch, keep the session; None after a failure."""
+        import onnxruntime as ort
+
+        try:
+            sess = ort.InferenceSession(onnx_bytes(self.module, inputs), session_options(key[1]), providers=["CPUExecutionProvider"])
+        except Exception as e:  # an op the exporter or the runtime lacks: torch runs it
+            return self._fall_back(f"ONNX export failed ({type(e).__name__}: {str(e).splitlines()[0][:120]})")
+        names = [i.name for i in sess.get_inputs()]  # the exporter drops inputs the network ignores
+        got = sess.run(None, {n: x.numpy() for n, x in zip(self._names(inputs), inputs, strict=True) if n in names})[0]
+        ref = self.module(*inputs).numpy()
+        diff = float(np.abs(got - ref).max()) if got.shape == ref.shape else float("inf")
+        if not diff <= TOLERANCE * max(1.0, float(np.abs(ref).max())):
+            return self._fall_back(f"ONNX Runtime differs from torch by {diff:.2g} on the export example")
+        self.sessions[key] = (sess, names)
+        return self.sessions[key]
+
+    def _fall_back(self, why: str) -> None:
+        self.fell_back = why
+        warnings.warn(f"{self.name}: {why}; running it in torch", RuntimeWarning, stacklevel=3)
+        return None
+
+    def _graph(self, inputs: Sequence[torch.Tensor]) -> nn.Module:
+        """The module traced and frozen for this input shape (up to :data:`MAX_SHAPES`), else eager."""
+        key = tuple(tuple(x.shape) for x in inputs)
+        if key not in self.graphs and len(self.graphs) < MAX_SHAPES:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # tracer notices and torch.jit's deprecation
+                self.graphs[key] = torch.jit.freeze(torch.jit.trace(self.module, tuple(inputs), check_trace=False))
+        return self.graphs.get(key, self.module)

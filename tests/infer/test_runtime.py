@@ -1,0 +1,77 @@
+"""infer.runtime: ONNX Runtime gives torch's outputs at every batch size from one session, and a
+network the exporter cannot take falls back to torch with one warning and the same outputs."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from infer import runtime
+from infer.runtime import Compiled, onnx_bytes
+
+
+class _Net(nn.Module):
+    def __init__(self):
+        super().__init__()
+        torch.manual_seed(0)
+        self.conv, self.bn, self.fc = nn.Conv2d(1, 8, 3, 2, 1), nn.BatchNorm2d(8), nn.Linear(8, 3)
+        self.bn.running_mean.normal_(), self.bn.running_var.uniform_(0.5, 2)
+
+    def forward(self, x: torch.Tensor, unused: torch.Tensor) -> torch.Tensor:
+        return self.fc(torch.relu(self.bn(self.conv(x))).mean((2, 3)))
+
+
+def test_one_session_serves_every_batch_size_with_torch_s_outputs():
+    net = _Net().eval()
+    run = Compiled(net, "onnxruntime")
+    for b in (1, 7, 2):
+        x, c = torch.rand(b, 1, 16, 16), torch.rand(b, 3)
+        with torch.no_grad():
+            want = net(x, c)
+        np.testing.assert_allclose(run(x, c).numpy(), want.numpy(), atol=1e-5)
+    assert len(run.sessions) == 1 and not run.graphs and not run.fell_back
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1 if threads > 1 else 2)  # a session is made for a thread count
+        run(torch.rand(1, 1, 16, 16), torch.rand(1, 3))
+    finally:
+        torch.set_num_threads(threads)
+    assert len(run.sessions) == 2
+
+
+def _failing_export(module, examples):
+    raise RuntimeError("Exporting the operator 'aten::opaque' to ONNX opset version 17 is not supported.")
+
+
+def _other_weights(module, examples):
+    other = _Net().eval()
+    with torch.no_grad():
+        other.fc.bias.add_(1.0)
+    return onnx_bytes(other, examples)
+
+
+@pytest.mark.parametrize("export, why", [(_failing_export, "ONNX export failed .*aten::opaque"),
+                                         (_other_weights, "ONNX Runtime differs from torch by 1")])
+def test_a_network_onnx_runtime_cannot_run_as_torch_does_runs_in_torch_after_one_warning(monkeypatch, export, why):
+    net = _Net().eval()
+    monkeypatch.setattr(runtime, "onnx_bytes", export)
+    run = Compiled(net, "onnxruntime", "the net")
+    x, c = torch.rand(3, 1, 16, 16), torch.rand(3, 3)
+    with pytest.warns(RuntimeWarning, match=f"the net: {why}.*running it in torch"):
+        got = run(x, c)
+    with torch.no_grad():
+        np.testing.assert_allclose(got.numpy(), net(x, c).numpy(), atol=1e-6)
+    assert run.fell_back and not run.sessions and len(run.graphs) == 1
+    with warnings.catch_warnings(record=True) as later:
+        warnings.simplefilter("always")
+        run(x, c)
+    assert not later and len(run.graphs) == 1  # one warning, one graph
+
+
+def test_an_unknown_backend_is_refused():
+    with pytest.raises(ValueError, match="backend 'tensorrt': expected one of"):
+        Compiled(_Net(), "tensorrt")
