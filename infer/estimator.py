@@ -199,19 +199,27 @@ class PoseEstimator:
         return self.geometric(d, k, background)
 
     def verified(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
-        """The verifier's choice among the heatmap's peaks and the geometric blob, the geometric
-        detector run only when no peak clears the verifier's own threshold (it costs several times
-        the heatmap). Otherwise the choice of all of them judged together: the geometric blob either
-        joins a peak (both agree: the lower threshold) or stands as one more candidate."""
+        """The first of the heatmap's peaks, strongest first, that the verifier vouches for (its own
+        threshold); only when none does, the geometric detector too and the verifier's choice among
+        them all: the geometric blob either joins a peak (both agree: the lower threshold) or stands
+        as one more candidate. Peaks are refined and judged one at a time, so a frame whose strongest
+        peak is the object costs one refinement and one verifier call, not one per peak plus the
+        geometric detector (several times the heatmap's cost)."""
         v = self.verifier
-        heat = self.refined(d, k, proposals(d, k, self.centre, None, background, v.cfg.top))
-        probs = v.probabilities(d, k, [c for c, _ in heat])
-        if len(heat) and probs.max() >= v.cfg.threshold:
-            return v.choose(d, k, heat, probs)
+        heat: list[tuple[np.ndarray, Proposal]] = []
+        probs: list[float] = []
+        for peak in proposals(d, k, self.centre, None, background, v.cfg.top):
+            joined = distinct(heat + self.refined(d, k, [peak]), DISTINCT * self.cube_mm)
+            if len(joined) == len(heat):  # empty, or the same candidate as an earlier peak
+                continue
+            heat = joined
+            probs.append(float(v.probabilities(d, k, [heat[-1][0]])[0]))
+            if probs[-1] >= v.cfg.threshold:
+                return v.choose(d, k, heat, np.array(probs))
         both = distinct(heat + self.refined(d, k, proposals(d, k, None, self.geometric(d, k, background))), DISTINCT * self.cube_mm)
         if len(both) > len(heat):  # the geometric blob is a candidate of its own
-            probs = np.concatenate([probs, v.probabilities(d, k, [both[-1][0]])])
-        return v.choose(d, k, both, probs)
+            probs.append(float(v.probabilities(d, k, [both[-1][0]])[0]))
+        return v.choose(d, k, both, np.array(probs))
 
     def geometric(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
         """The geometric detector (:mod:`infer.detect`) on a checked frame, with the background's

@@ -151,9 +151,10 @@ class _ByX(Verifier):
 
     def __init__(self, probs: dict[float, float]):
         super().__init__(VerifierConfig(cube_mm=100.0, threshold=0.9, threshold_agreed=0.5), None)
-        self.probs = probs
+        self.probs, self.judged = probs, []
 
     def probabilities_in(self, frames, k, centres) -> np.ndarray:
+        self.judged += [float(c[0]) for c in centres]
         return np.array([self.probs[float(c[0])] for c in centres])
 
 
@@ -178,19 +179,23 @@ class _Proposers:
 
 @pytest.mark.parametrize("peaks, blob, probs, found_x, calls", [
     ([0.0, 50.0], 90.0, {0.0: 0.95, 50.0: 0.2, 90.0: 0.99}, 0.0, 0),  # a peak clears the threshold: no geometric run
+    ([0.0, 50.0, 80.0], 90.0, {0.0: 0.2, 50.0: 0.95, 80.0: 0.99}, 50.0, 0),  # the first peak that clears it, the rest not judged
     ([0.0, 50.0], 5.0, {0.0: 0.6, 50.0: 0.2}, 0.0, 1),  # the blob joins the first peak: both agree, the lower threshold
     ([0.0], 60.0, {0.0: 0.6, 60.0: 0.95}, 60.0, 1),  # the blob on its own is the likeliest
     ([0.0], 60.0, {0.0: 0.6, 60.0: 0.7}, None, 1),  # nothing clears its threshold
     ([], None, {}, None, 1),
 ])
 def test_the_geometric_detector_runs_only_when_no_heatmap_peak_clears_the_verifier(peaks, blob, probs, found_x, calls):
-    """Where it runs, the choice is the verifier's over every proposal at once (the oracle: choose() on all of them)."""
+    """Peaks are judged strongest first up to the first the verifier vouches for. Where the geometric detector runs,
+    the choice is the verifier's over every proposal at once (the oracle: choose() on all of them)."""
     d, k = np.zeros((8, 8), np.float32), SMALL
     est = _Proposers(peaks, blob, probs)
     got = est.verified(d, k)
     assert est.geometric_calls == calls
+    if not calls:
+        assert est.verifier.judged == [x for x in peaks if x <= found_x]
     assert got.found == (found_x is not None) and (found_x is None or got.center[0] == found_x)
     if calls:
         every = est.refined(d, k, proposals(d, k, est.centre, est.blob))
-        want = est.verifier.choose(d, k, every)
+        want = _ByX(probs).choose(d, k, every)
         assert (want.found, want.score) == (got.found, got.score) and (not want.found or (want.center == got.center).all())
