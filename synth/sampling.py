@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,9 +56,16 @@ def sample_rotation(rng: np.random.Generator, view: str, p: Placement) -> np.nda
         lean = Rotation.from_rotvec(tilt * np.array([math.cos(tilt_axis), math.sin(tilt_axis), 0.0]))
         return (lean * spin).as_matrix() @ _FACING
     roll = rng.uniform(-p.roll / 2, p.roll / 2)
-    turn = Rotation.from_euler("xy", rng.uniform(-p.turn, p.turn, 2), degrees=True)
-    flip = Rotation.from_euler("y", 180 if rng.random() < p.flip else 0, degrees=True)
-    return (Rotation.from_euler("z", roll, degrees=True) * turn).as_matrix() @ _FACING @ flip.as_matrix()
+    turn = rng.uniform(-p.turn, p.turn, 2)
+    return front_rotation(roll, turn, rng.random() < p.flip)
+
+
+def front_rotation(roll_deg: float, turn_deg: Sequence[float], flip: bool) -> np.ndarray:
+    """Camera-from-object rotation (3, 3) of a front view: in-plane ``roll_deg``, out-of-plane turns
+    about x and y (``turn_deg``), the object's back towards the camera when ``flip``."""
+    turn = Rotation.from_euler("xy", turn_deg, degrees=True)
+    back = Rotation.from_euler("y", 180 if flip else 0, degrees=True)
+    return (Rotation.from_euler("z", roll_deg, degrees=True) * turn).as_matrix() @ _FACING @ back.as_matrix()
 
 
 def sample_target(rng: np.random.Generator, k: Intrinsics, distance: tuple[float, float], margin_px: float) -> np.ndarray:

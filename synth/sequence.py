@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 from synth import arenas
 from synth.arenas import STATUS, TopArena
 from synth.render import Frame, SampleMaker, Sensor, TopContext
-from synth.sampling import Draw, align, sample_draw, sample_q, sample_shape
+from synth.sampling import Draw, align, front_rotation, sample_draw, sample_q, sample_shape
 
 RENDER_CHUNK = 8  # frames rendered per batch (full frames are large)
 TAU = 0.25  # seconds: time constant of each of the two smoothing filters
@@ -172,22 +172,29 @@ def top_sequence(rng: np.random.Generator, maker: SampleMaker, sensor: Sensor, a
 def hand_sequence(rng: np.random.Generator, maker: SampleMaker, sensor: Sensor, kind: str, n: int,
                   absent: tuple[int, int]) -> list[Frame]:
     """The frames of one hand sequence: the desk or room and the body fixed, the hand moving (its
-    forearm, upper arm and held object with it)."""
+    forearm, upper arm and held object with it) and turning between orientations drawn from the
+    training prior (``placement``: a random walk on rotations drifted out of it within seconds,
+    fingers pointing down from a forearm above, which no training frame shows)."""
     s = maker.s
     fps, dt = s.sequence.fps, 1.0 / s.sequence.fps
     a = 1 - math.exp(-dt / (2 * TAU))
     d0 = sample_draw(rng, maker.skel, s, sensor.k)
     q = keyposes(rng, maker, n, fps, 0.8)
-    move, spin = Smooth.at(np.zeros(3)), Smooth.at(np.zeros(3))
-    goal_move, goal_spin = np.zeros(3), np.zeros(3)
-    rot, draws = d0.rotation, []
+    p = s.placement
+
+    def orientation() -> np.ndarray:  # in-plane roll and out-of-plane turns (degrees), within the training prior
+        return np.r_[rng.uniform(-p.roll / 2, p.roll / 2), rng.uniform(-p.turn, p.turn, 2)]
+
+    flip = bool(rng.random() < p.flip)  # palm or back to the camera, for the whole sequence
+    move, turn = Smooth.at(np.zeros(3)), Smooth.at(orientation())
+    goal_move, goal_turn, draws = np.zeros(3), turn.value, []
     for t in range(n):
         if t % int(0.7 * fps) == 0:
             goal_move = rng.normal(0, 0.06, 3) * [1, 1, 0.5]
-            goal_spin = rng.normal(0, 0.8, 3)
+            goal_turn = orientation()
         offset = move.step(goal_move, a)
-        rot = Rotation.from_rotvec(spin.step(goal_spin, a) * dt).as_matrix() @ rot
-        draws.append(Draw(q[t], d0.scale, d0.bones, rot, d0.target + offset))
+        angles = turn.step(goal_turn, a)  # a blend of in-prior targets stays in the prior
+        draws.append(Draw(q[t], d0.scale, d0.bones, front_rotation(angles[0], angles[1:], flip), d0.target + offset))
     posed = maker.pose(draws)
     g = arenas.gravity(rng, s.arena.hand)
     verts0 = maker.vertices(posed[0])

@@ -74,3 +74,30 @@ def test_render_says_when_samples_hold_almost_no_object(tmp_path: Path, capsys) 
     assert "almost no object" not in capsys.readouterr().err
     assert main([*base, "--out", str(tmp_path / "far"), "camera.distance=[4.2, 4.4]"]) == 0  # beyond the 4 m range
     assert "2 of 2 samples hold almost no object" in capsys.readouterr().err
+
+
+def test_a_hand_turns_within_the_training_prior_however_long_the_sequence() -> None:
+    """Every frame's rotation, taken apart by scipy into the prior's roll and turns, lies in the ranges
+    training draws from (``placement``) over 20 s; the motion between frames stays smooth."""
+    from scipy.spatial.transform import Rotation
+
+    from synth.sampling import _FACING
+    from synth.sequence import hand_sequence
+
+    skel = skeletons.load("hand")
+    s = settings_for(skel, ["crop_px=32"])
+    maker = SampleMaker(skel, s)
+    p = s.placement
+    for seed in range(2):
+        frames = hand_sequence(np.random.default_rng(seed), maker, maker.sensors[0], "room", 600, (0, 0))
+        rots = np.stack([f.posed.draw.rotation for f in frames])
+        back = np.diag([-1.0, 1.0, -1.0])  # the flip's half turn about y, if the sequence shows the back
+        for fl in (np.eye(3), back):  # palm or back to the camera: one of them for the whole sequence
+            tx, ty, roll = Rotation.from_matrix(rots @ fl.T @ _FACING.T).as_euler("xyz", degrees=True).T
+            if np.abs(roll).max() <= p.roll / 2 + 1e-6 and max(np.abs(tx).max(), np.abs(ty).max()) <= p.turn + 1e-6:
+                break
+        else:
+            raise AssertionError(f"seed {seed}: roll up to {np.abs(roll).max():.0f} deg, turns up to "
+                                 f"{max(np.abs(tx).max(), np.abs(ty).max()):.0f}; the prior: {p.roll / 2}, {p.turn}")
+        step = np.degrees(np.linalg.norm(Rotation.from_matrix(rots[1:] @ rots[:-1].transpose(0, 2, 1)).as_rotvec(), axis=1))
+        assert step.max() < 10, step.max()  # degrees per frame at 30 fps
