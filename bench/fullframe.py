@@ -405,9 +405,10 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "fast preset without the roll-in ablation (mouse: para 6000 steps, seq 1000 per stage; fish and hand, to fit the session's "
              "CPU time: `--para-steps 3000 --seq-steps 500`). Detection: *geometric* is `infer.detect` alone; *proposals + verifier* "
              "is `infer.verify`: the learned centre detector (`train.detector`, 6000 steps on the `detect_train` full frames, 20% "
-             "without the object) proposes its 5 strongest peaks beside the geometric blob, and the verifier (`train.verifier`, "
-             "2000 steps on proposals mined from the same frames, the mouse's 5000 at width 24; thresholds chosen on `detect_val`) "
-             "picks one or says absent. "
+             "without the object) proposes its 5 strongest peaks, judged strongest first by the verifier (`train.verifier`, "
+             "2000 steps on proposals mined from the same frames, the mouse's 5000 at width 24; thresholds chosen on `detect_val`); "
+             "only when it vouches for none does the geometric blob join them, and it picks one or says absent. "
+             "The networks run through ONNX Runtime (`infer.runtime`). "
              "Errors over the report's keypoint set (NYU-14 for the hand). A mean over found frames always stands beside the found "
              "rate; pipeline FPS is the whole of `PoseEstimator.estimate` at batch 1 (detection, crops, network, re-centring, "
              "confidence).", *([""] + [" ".join(again)] if again else []), "",
@@ -425,14 +426,14 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              *tracking_table(all_res, ("recording",)), "",
              "### Speed of `infer track` (seq, from .npy)", "",
              "The median of three more runs of the same recording in the same process: a long session's steady speed. The first run adds "
-             "its one-off set-up (graph tracing) and, on this VM, the first touch of memory pages; both columns include "
+             "its one-off set-up (ONNX export of each network) and, on this VM, the first touch of memory pages; both columns include "
              "the background, decoding and the writes. The object is out of view for the share of frames not in brackets, "
              "where the tracker looks for it on every 4th frame (its detection, 10-40 ms a frame). The repeated sequence jumps "
              "at each repeat (a new start, lost and found again); the continuous recording moves as a real one does. A study "
              "(`infer track A B ... --jobs 2`, :mod:`infer.study`) tracks its recordings side by side, one process and core each: "
              "its column is frames/s over 8 copies of the same recording once each job is warm (its recordings after its first, "
              "summed over the 2 jobs: a long study's rate; each session's summary plot included), and in brackets the wall clock "
-             "of the whole study with the processes' start-up (spawn, torch, loading the run and tracing its graphs: "
+             "of the whole study with the processes' start-up (spawn, torch, loading the run and exporting its networks: "
              "once per job, however long the study).", "",
              *speed_table(all_res), "",
              *(["### Where seq starts (`python -m bench.seq_start`: crops at the true centre, frames with the object)", "",

@@ -57,6 +57,11 @@ class Compiled:
         self.graphs: dict[tuple, torch.jit.ScriptModule] = {}  # full input shapes -> torch graph (torch backend, fallback)
         self.fell_back = ""  # why ONNX Runtime is not used, once it was tried and failed
 
+    @property
+    def per_shape(self) -> bool:
+        """Whether each input shape, batch included, builds a graph of its own (torch, or after a fall-back)."""
+        return self.backend == "torch" or bool(self.fell_back)
+
     @torch.no_grad()
     def __call__(self, *inputs: torch.Tensor) -> torch.Tensor:
         if self.backend == "onnxruntime" and not self.fell_back:

@@ -39,13 +39,13 @@ class StudyResult:
     @property
     def startup_s(self) -> float:
         """Seconds until the first worker began its first recording: processes spawned and their imports
-        (the run is loaded and its graphs traced within each worker's first recording)."""
+        (the run is loaded and its networks exported within each worker's first recording)."""
         return min((r["started"] for r in self.results.values()), default=self.start) - self.start
 
     @property
     def warm_fps(self) -> float:
         """A long study's frames/s: per worker, frames over seconds of its recordings after its first
-        (which loads the run and traces its graphs), summed over workers; 0 when none had a second."""
+        (which loads the run and exports its networks), summed over workers; 0 when none had a second."""
         rate = 0.0
         for pid in {r["pid"] for r in self.results.values()}:
             mine = sorted((r for r in self.results.values() if r["pid"] == pid), key=lambda r: r["started"])[1:]
@@ -66,7 +66,7 @@ def check_names(recordings: list[Path]) -> None:
 
 
 ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}  # per worker: a core each
-_ESTIMATORS: dict[Path, PoseEstimator] = {}  # per worker process: each run loaded (and its graphs traced) once
+_ESTIMATORS: dict[Path, PoseEstimator] = {}  # per worker process: each run loaded (and its networks exported) once
 
 
 def _one_thread() -> None:

@@ -52,8 +52,8 @@ CHAIN_WINDOW = 16  # chained centres (no foreground to follow): the first window
 
 
 def padded_size(n: int, chunk: int) -> int:
-    """The batch size ``n`` frames are padded to: the next power of two, at most the chunk's size.
-    A few traced graphs (and their oneDNN kernels) serve every batch, and padding costs under 2x:
+    """The batch size ``n`` frames are padded to for traced graphs: the next power of two, at most the
+    chunk's size. A few traced graphs (and their oneDNN kernels) serve every batch, and padding costs under 2x:
     padded to the window's 32, the hand's typical window of 7 frames cost 4.6x its own."""
     return max(n, min(1 << max(n - 1, 0).bit_length(), chunk))
 
@@ -230,8 +230,9 @@ class Tracker:
         return crop_normalized(win, kw, c, self.cube, px, plane, None if plane is None else self.floor[1])[0]
 
     def _padded(self, images: np.ndarray, centers: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-        """The batch padded to :func:`padded_size`."""
-        pad = padded_size(len(images), self.s.chunk) - len(images)
+        """The batch padded to :func:`padded_size` where the network runs as traced graphs (one per
+        batch size); ONNX Runtime takes any batch size (:mod:`infer.runtime`), unpadded."""
+        pad = padded_size(len(images), self.s.chunk) - len(images) if self.est.net.per_shape else 0
         img = torch.from_numpy(np.concatenate([images, np.ones((pad, *images.shape[1:]), np.float32)]))[:, None]
         cen = torch.from_numpy(np.concatenate([centers, np.tile([[0, 0, 1000.0]], (pad, 1))]).astype(np.float32))
         return img, cen
