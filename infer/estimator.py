@@ -251,8 +251,14 @@ class PoseEstimator:
         return refine_center(d, k, guess, self.cube_mm, self.cfg.gate_mm, self.floor, iters, fit=training_plane)
 
     def refined(self, d: np.ndarray, k: Intrinsics, props: list[Proposal]) -> list[tuple[np.ndarray, Proposal]]:
-        """Proposals refined (:meth:`refine`), the empty and the near-duplicate ones left out."""
-        out = [(c, p) for p in props if (c := self.refine(d, k, p.center)) is not None]
+        """Proposals refined (:meth:`refine`), near-duplicates left out. One whose cube has no points in
+        the floor band stays where it was proposed, as :meth:`crop_at` crops it, for the verifier to
+        judge: a fish mid-water fills the ball that the bottom's plane is fitted in, so the band above
+        that "floor" is empty (the fish's test_full frames: 3.5 points of found rate were lost so)."""
+        out = []
+        for p in props:
+            c = self.refine(d, k, p.center)
+            out.append((np.asarray(p.center, np.float64) if c is None else c, p))
         return distinct(out, DISTINCT * self.cube_mm)
 
     def crop_at(self, d: np.ndarray, k: Intrinsics, guess: np.ndarray, plane: Plane | None = None,

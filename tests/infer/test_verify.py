@@ -199,3 +199,19 @@ def test_the_geometric_detector_runs_only_when_no_heatmap_peak_clears_the_verifi
         every = est.refined(d, k, proposals(d, k, est.centre, est.blob))
         want = _ByX(probs).choose(d, k, every)
         assert (want.found, want.score) == (got.found, got.score) and (not want.found or (want.center == got.center).all())
+
+
+def test_a_proposal_on_a_fish_mid_water_stays_a_candidate_where_refinement_finds_no_floor():
+    """A body filling the ball that the floor is fitted in (a fish above a tank bottom that lies beyond the cube): training's
+    centring finds no points in the floor band above the plane it fitted, which is the body's own. The proposal stays at its
+    own centre for the verifier, as crop_at crops it, instead of being dropped."""
+    k = Intrinsics(600.0, 600.0, 64.0, 64.0, 128, 128)
+    d = np.full((128, 128), 400.0, np.float32)  # the bottom, 164 mm beyond the body: outside the cube's depth range
+    v, u = np.mgrid[0:128, 0:128]
+    d[(u - 64) ** 2 + (v - 64) ** 2 < 40**2] = 236.0  # the body's flat back fills the 50 mm cube's ball
+    est = SimpleNamespace(cube_mm=50.0, cfg=SimpleNamespace(gate_mm=0.0), floor=(3.0, 200.0), refine=None)
+    est.refine = lambda d, k, c: PoseEstimator.refine(est, d, k, c)
+    at = np.array([0.0, 0.0, 240.0])
+    assert est.refine(d, k, at) is None  # training's centring: nothing in the band above the body's own plane
+    got = PoseEstimator.refined(est, d, k, [Proposal(at, "heatmap", 0.6), Proposal(at + [3, 0, 0], "geometric", 0.5)])
+    assert len(got) == 1 and (got[0][0] == at).all() and got[0][1].source == "heatmap+geometric"
