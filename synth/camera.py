@@ -43,6 +43,8 @@ class Intrinsics:
 def project(k: Intrinsics, points: np.ndarray) -> np.ndarray:
     """Camera-frame points (..., 3) -> pixel coordinates (..., 2) (pixel centres at integers)."""
     z = points[..., 2]
+    if points.ndim == 1:  # one point: the same arithmetic without np.stack's overhead (the tracker projects ~20 a frame)
+        return np.array([k.fx * points[0] / z + k.cx, k.fy * points[1] / z + k.cy])
     return np.stack([k.fx * points[..., 0] / z + k.cx, k.fy * points[..., 1] / z + k.cy], -1)
 
 
