@@ -21,7 +21,7 @@ import torch
 from torch.nn import functional as F
 
 from infer.detect import DEPTH_RANGE_MM, Detection, Target, floor_margin
-from infer.runtime import Compiled
+from infer.runtime import Compiled, onnx_cache
 from synth.camera import Intrinsics
 from train.detector import OUT_STRIDE, CentreNet, DetectorConfig, GridMap, decode, grid_input, load_detector, pad4
 
@@ -61,7 +61,7 @@ class CentreDetector:
     @cached_property
     def net(self) -> Compiled:
         """The network as :mod:`infer.runtime` runs it, built at first use."""
-        return Compiled(self.model, self.backend, f"detector {self.run}")
+        return Compiled(self.model, self.backend, f"detector {self.run}", onnx_cache(self.run))
 
     @classmethod
     def load(cls, run: str | Path, target: Target, backend: str = "onnxruntime") -> CentreDetector:

@@ -21,7 +21,7 @@ import torch
 from infer.centre_detector import CentreDetector
 from infer.confidence import confidence
 from infer.detect import Detection, Grid, Plane, Target, detect, floor_plane, make_grid
-from infer.runtime import Compiled
+from infer.runtime import Compiled, onnx_cache
 from infer.verify import Proposal, Verifier, distinct, proposals
 from synth.camera import Intrinsics
 from train.data import floor_of
@@ -163,7 +163,7 @@ class PoseEstimator:
         self.target = Target.of(skel, cube_mm, cfg.gate_mm)
         self.centre = None if detector is None else CentreDetector.load(detector, self.target, backend)
         self.verifier = None if verifier is None else Verifier.load(verifier, self.target, backend)
-        self.net = Compiled(self.model, backend, f"{run}: pose network")
+        self.net = Compiled(self.model, backend, f"{run}: pose network", onnx_cache(run))
         self._background: tuple[weakref.ref, Intrinsics, Grid, Plane | None] | None = None
 
     @classmethod

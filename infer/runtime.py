@@ -5,18 +5,25 @@ batch 1 1.5-2x (pose nets) to 3-7x (verifier, centre detector) faster than torch
 A :class:`Compiled` network is exported once per input shape (the batch left free, so one session
 serves every batch size), checked against torch on the example it was exported with, and run from
 numpy. Where export fails or the check does not hold, it says so once and runs the torch graph
-(traced and frozen) instead: the same outputs either way, to float rounding.
+(traced and frozen) instead: the same outputs either way, to float rounding. With a ``cache``
+folder the exported model is kept there (``<shape>.onnx``) and read back by later runs, which check
+it against torch as they would a fresh export and export again when it fails: exporting seq's 21-23
+stages takes 5-10 s, a first estimate with torch's tracing 2.
 """
 
 from __future__ import annotations
 
 import io
+import os
 import warnings
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
+
+from train.run import WEIGHTS
 
 BACKENDS = ("onnxruntime", "torch")
 TOLERANCE = 1e-4  # largest difference to torch on the export example, relative to the output's scale
@@ -46,13 +53,25 @@ def onnx_bytes(module: nn.Module, examples: Sequence[torch.Tensor]) -> bytes:
     return buf.getvalue()
 
 
+def onnx_cache(run: Path | None) -> Path | None:
+    """Where a run's networks are kept exported (:mod:`infer.runtime`): ``<run>/onnx/``, per weights
+    file (its size and time), so retrained weights never meet an old export."""
+    if run is None:
+        return None
+    weights = Path(run) / WEIGHTS
+    if not weights.is_file():
+        return None
+    st = weights.stat()
+    return Path(run) / "onnx" / f"{st.st_size}-{st.st_mtime_ns}"
+
+
 class Compiled:
     """``module`` (eval mode) as a callable on tensors -> tensor, through ``backend``."""
 
-    def __init__(self, module: nn.Module, backend: str = "onnxruntime", name: str = "network"):
+    def __init__(self, module: nn.Module, backend: str = "onnxruntime", name: str = "network", cache: Path | None = None):
         if backend not in BACKENDS:
             raise ValueError(f"backend {backend!r}: expected one of {BACKENDS}")
-        self.module, self.backend, self.name = module.eval(), backend, name
+        self.module, self.backend, self.name, self.cache = module.eval(), backend, name, cache
         self.sessions: dict[tuple, tuple[object, list[str]]] = {}  # (shape without batch, threads) -> session, its inputs
         self.graphs: dict[tuple, torch.jit.ScriptModule] = {}  # full input shapes -> torch graph (torch backend, fallback)
         self.fell_back = ""  # why ONNX Runtime is not used, once it was tried and failed
@@ -78,21 +97,60 @@ class Compiled:
         return [f"in{i}" for i in range(len(inputs))]
 
     def _session(self, key: tuple, inputs: Sequence[torch.Tensor]) -> tuple[object, list[str]] | None:
-        """Export for this input shape, check against torch, keep the session; None after a failure."""
+        """The cached export, else a fresh one, checked against torch and kept; None after a failure."""
+        ref = self.module(*inputs).numpy()
+        cached = self._cached(inputs)
+        got = None if cached is None else self._checked(cached, inputs, ref, key[1])
+        if got is None or isinstance(got, str):  # none cached, or stale (other weights) or damaged: export again
+            try:
+                model = onnx_bytes(self.module, inputs)
+            except Exception as e:  # an op the exporter lacks: torch runs it
+                return self._fall_back(f"ONNX export failed ({type(e).__name__}: {str(e).splitlines()[0][:120]})")
+            got = self._checked(model, inputs, ref, key[1])
+            if isinstance(got, str):
+                return self._fall_back(got)
+            self._keep(inputs, model)
+        self.sessions[key] = got
+        return got
+
+    def _checked(self, model: bytes, inputs: Sequence[torch.Tensor], ref: np.ndarray, threads: int) -> tuple[object, list[str]] | str:
+        """(session, its input names) when ``model`` gives torch's outputs ``ref`` on ``inputs``, else why not."""
         import onnxruntime as ort
 
         try:
-            sess = ort.InferenceSession(onnx_bytes(self.module, inputs), session_options(key[1]), providers=["CPUExecutionProvider"])
-        except Exception as e:  # an op the exporter or the runtime lacks: torch runs it
-            return self._fall_back(f"ONNX export failed ({type(e).__name__}: {str(e).splitlines()[0][:120]})")
+            sess = ort.InferenceSession(model, session_options(threads), providers=["CPUExecutionProvider"])
+        except Exception as e:
+            return f"ONNX Runtime cannot load the export ({type(e).__name__}: {str(e).splitlines()[0][:120]})"
         names = [i.name for i in sess.get_inputs()]  # the exporter drops inputs the network ignores
         got = sess.run(None, {n: x.numpy() for n, x in zip(self._names(inputs), inputs, strict=True) if n in names})[0]
-        ref = self.module(*inputs).numpy()
         diff = float(np.abs(got - ref).max()) if got.shape == ref.shape else float("inf")
         if not diff <= TOLERANCE * max(1.0, float(np.abs(ref).max())):
-            return self._fall_back(f"ONNX Runtime differs from torch by {diff:.2g} on the export example")
-        self.sessions[key] = (sess, names)
-        return self.sessions[key]
+            return f"ONNX Runtime differs from torch by {diff:.2g} on the export example"
+        return sess, names
+
+    def _cache_file(self, inputs: Sequence[torch.Tensor]) -> Path | None:
+        shapes = "_".join("x".join(str(d) for d in x.shape[1:]) for x in inputs)
+        return None if self.cache is None else self.cache / f"{shapes}.onnx"
+
+    def _cached(self, inputs: Sequence[torch.Tensor]) -> bytes | None:
+        path = self._cache_file(inputs)
+        try:
+            return path.read_bytes() if path is not None and path.is_file() else None
+        except OSError:
+            return None
+
+    def _keep(self, inputs: Sequence[torch.Tensor], model: bytes) -> None:
+        """Write the export to the cache atomically; a folder we cannot write to just goes without."""
+        path = self._cache_file(inputs)
+        if path is None:
+            return
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+            tmp.write_bytes(model)
+            os.replace(tmp, path)
+        except OSError:
+            pass
 
     def _fall_back(self, why: str) -> None:
         self.fell_back = why

@@ -19,7 +19,7 @@ import torch
 
 from infer.centre_detector import CentreDetector
 from infer.detect import Detection, Plane, Target
-from infer.runtime import Compiled
+from infer.runtime import Compiled, onnx_cache
 from synth.camera import Intrinsics
 from train.verifier import CropNet, VerifierConfig, load_verifier, verifier_input
 
@@ -77,7 +77,7 @@ class Verifier:
     @cached_property
     def net(self) -> Compiled:
         """The network as :mod:`infer.runtime` runs it, built at first use."""
-        return Compiled(self.model, self.backend, f"verifier {self.run}")
+        return Compiled(self.model, self.backend, f"verifier {self.run}", onnx_cache(self.run))
 
     @classmethod
     def load(cls, run: str | Path, target: Target, backend: str = "onnxruntime") -> Verifier:

@@ -75,3 +75,26 @@ def test_a_network_onnx_runtime_cannot_run_as_torch_does_runs_in_torch_after_one
 def test_an_unknown_backend_is_refused():
     with pytest.raises(ValueError, match="backend 'tensorrt': expected one of"):
         Compiled(_Net(), "tensorrt")
+
+
+def test_an_export_is_kept_and_read_back_and_a_stale_one_is_made_again(tmp_path, monkeypatch):
+    """A second run reads the cached export (the exporter is not called again) and gives torch's outputs;
+    an export of other weights in the cache fails the check against torch and is exported again, unwarned."""
+    net = _Net().eval()
+    x, c = torch.rand(2, 1, 16, 16), torch.rand(2, 3)
+    Compiled(net, "onnxruntime", cache=tmp_path)(x, c)
+    kept = tmp_path / "1x16x16_3.onnx"
+    assert kept.is_file() and not list(tmp_path.glob(".*.tmp"))
+    monkeypatch.setattr(runtime, "onnx_bytes", _failing_export)
+    again = Compiled(net, "onnxruntime", cache=tmp_path)
+    with torch.no_grad():
+        np.testing.assert_allclose(again(x, c).numpy(), net(x, c).numpy(), atol=1e-5)
+    assert not again.fell_back and len(again.sessions) == 1
+    monkeypatch.undo()
+    kept.write_bytes(_other_weights(net, (x, c)))  # retrained weights meeting an old export
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fresh = Compiled(net, "onnxruntime", cache=tmp_path)
+        with torch.no_grad():
+            np.testing.assert_allclose(fresh(x, c).numpy(), net(x, c).numpy(), atol=1e-5)
+    assert not fresh.fell_back and kept.read_bytes() == onnx_bytes(net, (x, c))
