@@ -166,7 +166,9 @@ def object_section(obj: str, res: dict[str, Any], seq_rollins: dict[int, dict[st
              f"Synthetic test split, {res['test_frames']} frames"
              + (" (the hand's keypoint set is NYU's 14 joints everywhere, as the paper's Table 7)" if table_set == "nyu14" else "")
              + ". Right-hand column: **the paper's figures on its real data set, another data set**: they show the trend, not a target. "
-             "Network FPS: the network alone on prepared crops; pipeline FPS: detection, crops and network on full frames.",
+             "Network FPS: the network alone on prepared crops, through ONNX Runtime; pipeline FPS: detection, crops and network on "
+             "full frames. Full frames: test_full through the geometric detector alone, as these runs have no learned detector or "
+             "verifier beside them (with them, on the full-frame benchmark's runs: \"Full frames and tracking\" below).",
              "",
              "| method | ours: mean (mm) | median (mm) | " + ("head and tail swapped | " if chain else "")
              + "full frames: mean over found (found) | network FPS b=1 | network FPS b=64 | pipeline FPS b=1 | paper, real data (mm) |",
