@@ -88,13 +88,13 @@ class Compiled:
             got = self.sessions.get(key) or (self._session(key, inputs) if len(self.sessions) < MAX_SHAPES else None)
             if got is not None:
                 sess, names = got
-                feed = {n: x.numpy() for n, x in zip(self._names(inputs), inputs, strict=True) if n in names}
-                return torch.from_numpy(sess.run(None, feed)[0])
+                return torch.from_numpy(sess.run(None, self._feed(inputs, names))[0])
         return self._graph(inputs)(*inputs)
 
     @staticmethod
-    def _names(inputs: Sequence[torch.Tensor]) -> list[str]:
-        return [f"in{i}" for i in range(len(inputs))]
+    def _feed(inputs: Sequence[torch.Tensor], names: list[str]) -> dict[str, np.ndarray]:
+        """The inputs by their export names (``in0, in1, ...``), those the session kept."""
+        return {f"in{i}": x.numpy() for i, x in enumerate(inputs) if f"in{i}" in names}
 
     def _session(self, key: tuple, inputs: Sequence[torch.Tensor]) -> tuple[object, list[str]] | None:
         """The cached export, else a fresh one, checked against torch and kept; None after a failure."""
@@ -122,7 +122,7 @@ class Compiled:
         except Exception as e:
             return f"ONNX Runtime cannot load the export ({type(e).__name__}: {str(e).splitlines()[0][:120]})"
         names = [i.name for i in sess.get_inputs()]  # the exporter drops inputs the network ignores
-        got = sess.run(None, {n: x.numpy() for n, x in zip(self._names(inputs), inputs, strict=True) if n in names})[0]
+        got = sess.run(None, self._feed(inputs, names))[0]
         diff = float(np.abs(got - ref).max()) if got.shape == ref.shape else float("inf")
         if not diff <= TOLERANCE * max(1.0, float(np.abs(ref).max())):
             return f"ONNX Runtime differs from torch by {diff:.2g} on the export example"

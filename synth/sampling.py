@@ -55,9 +55,13 @@ def sample_rotation(rng: np.random.Generator, view: str, p: Placement) -> np.nda
         spin = Rotation.from_euler("z", yaw, degrees=True)
         lean = Rotation.from_rotvec(tilt * np.array([math.cos(tilt_axis), math.sin(tilt_axis), 0.0]))
         return (lean * spin).as_matrix() @ _FACING
-    roll = rng.uniform(-p.roll / 2, p.roll / 2)
-    turn = rng.uniform(-p.turn, p.turn, 2)
-    return front_rotation(roll, turn, rng.random() < p.flip)
+    angles = front_angles(rng, p)
+    return front_rotation(angles[0], angles[1:], rng.random() < p.flip)
+
+
+def front_angles(rng: np.random.Generator, p: Placement) -> np.ndarray:
+    """A front view's in-plane roll and out-of-plane turns about x and y (3,) degrees, drawn from the prior."""
+    return np.r_[rng.uniform(-p.roll / 2, p.roll / 2), rng.uniform(-p.turn, p.turn, 2)]
 
 
 def front_rotation(roll_deg: float, turn_deg: Sequence[float], flip: bool) -> np.ndarray:

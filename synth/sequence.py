@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 from synth import arenas
 from synth.arenas import STATUS, TopArena
 from synth.render import Frame, SampleMaker, Sensor, TopContext
-from synth.sampling import Draw, align, front_rotation, sample_draw, sample_q, sample_shape
+from synth.sampling import Draw, align, front_angles, front_rotation, sample_draw, sample_q, sample_shape
 
 RENDER_CHUNK = 8  # frames rendered per batch (full frames are large)
 TAU = 0.25  # seconds: time constant of each of the two smoothing filters
@@ -181,17 +181,13 @@ def hand_sequence(rng: np.random.Generator, maker: SampleMaker, sensor: Sensor, 
     d0 = sample_draw(rng, maker.skel, s, sensor.k)
     q = keyposes(rng, maker, n, fps, 0.8)
     p = s.placement
-
-    def orientation() -> np.ndarray:  # in-plane roll and out-of-plane turns (degrees), within the training prior
-        return np.r_[rng.uniform(-p.roll / 2, p.roll / 2), rng.uniform(-p.turn, p.turn, 2)]
-
     flip = bool(rng.random() < p.flip)  # palm or back to the camera, for the whole sequence
-    move, turn = Smooth.at(np.zeros(3)), Smooth.at(orientation())
+    move, turn = Smooth.at(np.zeros(3)), Smooth.at(front_angles(rng, p))
     goal_move, goal_turn, draws = np.zeros(3), turn.value, []
     for t in range(n):
         if t % int(0.7 * fps) == 0:
             goal_move = rng.normal(0, 0.06, 3) * [1, 1, 0.5]
-            goal_turn = orientation()
+            goal_turn = front_angles(rng, p)
         offset = move.step(goal_move, a)
         angles = turn.step(goal_turn, a)  # a blend of in-prior targets stays in the prior
         draws.append(Draw(q[t], d0.scale, d0.bones, front_rotation(angles[0], angles[1:], flip), d0.target + offset))
