@@ -353,7 +353,18 @@ def write_results(path: Path, args: argparse.Namespace, steps: list[Step], all_r
     lines += ["## Steps and their times", "", "| step | command | seconds | run by |", "|---|---|---|---|"]
     lines += [f"| {s.name} | `python {' '.join(s.argv)}` | {s.seconds:.0f} | {s.started}, `{s.commit[:10]}` |" for s in steps]
     lines += [f"| total | | {total:.0f} | |", ""]
-    path.write_text("\n".join(lines))
+    path.write_text("\n".join(lines) + kept_sections(path))
+
+
+def kept_sections(path: Path) -> str:
+    """The sections of ``path`` that other benchmarks write between their markers (bench.fullframe's
+    full frames and tracking), to be kept when the paper's tables are written again."""
+    from bench.fullframe import BEGIN, END
+
+    text = path.read_text() if path.is_file() else ""
+    if BEGIN not in text or END not in text:
+        return ""
+    return "\n" + text[text.index(BEGIN): text.index(END) + len(END)] + "\n"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -94,3 +94,20 @@ def test_ratios_apart_for_frames_with_a_hidden_keypoint_are_those_of_each_subset
         want = np.mean([errs[s]["para"][mask] for s in errs], 0).mean() / (6.0 * base[mask]).mean()
         assert cells[6].startswith(f"{want:.3f} ")
     assert view_section(errs, in_view[:-1]) == [] and view_section(errs, None) == []
+
+
+def test_writing_the_tables_again_keeps_the_full_frame_section(tmp_path: Path) -> None:
+    """make paper-table rewrites RESULTS.md; bench.fullframe's section between its markers survives, byte for byte."""
+    import argparse
+
+    from bench.fullframe import BEGIN, END, update_results
+    from bench.paper_table import write_results
+
+    out = tmp_path / "RESULTS.md"
+    section = f"{BEGIN}\n## Full frames and tracking\n\n| mouse | 93.0% |\n{END}"
+    args = argparse.Namespace(preset="fast", size="table", data=None, results=str(tmp_path / "results"))
+    write_results(out, args, [], {}, tmp_path / "runs", "today", "abc")
+    update_results(out, section)
+    write_results(out, args, [], {}, tmp_path / "runs", "tomorrow", "def")
+    text = out.read_text()
+    assert text.count(BEGIN) == 1 and section in text and "at commit `def`" in text
