@@ -148,7 +148,9 @@ def training_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
         normals, norms, a = normals[ok], norms[ok], a[ok]
     n = normals / norms[:, None] * np.where(normals[:, 2] > 0, -1.0, 1.0)[:, None]
     d = np.einsum("ij,ij->i", n, a)
-    counts = (np.abs(p @ n.T - d) < 4.0).sum(0)
+    dist = p @ n.T  # in place from here: the same figures, without three more (N, 32) arrays
+    dist -= d
+    counts = np.count_nonzero(np.abs(dist, out=dist) < 4.0, axis=0)
     best = int(np.argmax(counts))  # the first of the best, as the loop's strict >
     return n[best], float(d[best])
 

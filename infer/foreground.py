@@ -81,7 +81,7 @@ class Foreground:
                                                                connectivity=8)
         labels = np.where(mask, grown, 0)
         area = np.bincount(labels.ravel(), minlength=n)
-        far = float(depth.max()) or 1.0  # the smallest a blob may be is at the farthest depth: a cheap first cut
+        far = float(depth[::s, ::s].max()) or 1.0  # the smallest a blob may be is at the farthest (strided) depth: a cheap first cut
         cand = (area[1:] >= 2) & (area[1:] >= self.min_density * stats[1:, cv2.CC_STAT_AREA])
         cand &= area[1:] >= self.min_area * (k.fx * self.cube / far / s) ** 2
         keep = []

@@ -128,9 +128,8 @@ def crop_normalized(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, 
     kc = crop_intrinsics(k, box, out_px)
     if plane is not None and max_height is not None:
         n, d = plane
-        v, u = np.mgrid[0:out_px, 0:out_px]
-        z = crop.astype(np.float64)
-        height = (n[0] * (u - kc.cx) / kc.fx + n[1] * (v - kc.cy) / kc.fy + n[2]) * z - d
+        u = np.arange(out_px, dtype=np.float64)  # a row and a column, broadcast: the same sums per pixel
+        height = (n[0] * (u[None, :] - kc.cx) / kc.fx + n[1] * (u[:, None] - kc.cy) / kc.fy + n[2]) * crop.astype(np.float64) - d
         crop = np.where(height > max_height, 0, crop)
     half = cube_mm / 2
     img = np.where(crop > 0, np.clip((crop - center_mm[2]) / half, -1, 1), 1).astype(np.float32)
