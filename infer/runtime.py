@@ -31,13 +31,19 @@ MAX_SHAPES = 12  # input shapes (without the batch) kept per network; others run
 
 
 def session_options(threads: int):
-    """ONNX Runtime options for ``threads`` intra-op threads (as torch's), sequential across ops."""
+    """ONNX Runtime options for ``threads`` intra-op threads (as torch's), sequential across ops, and
+    threads that sleep between runs instead of spinning: between two networks of a frame the
+    estimator works in numpy, and a spinning pool took its cores. On 2 cores with 2 threads, the
+    single-frame pipeline ran 2.0-2.3x faster without spinning (mouse seq 31 -> 63 FPS, hand 28 -> 57,
+    same run), and a network alone in a tight loop 1-3% slower."""
     import onnxruntime as ort
 
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = threads
     opts.inter_op_num_threads = 1
     opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    opts.add_session_config_entry("session.inter_op.allow_spinning", "0")
     opts.log_severity_level = 3  # warnings about unused initialisers are not the user's business
     return opts
 

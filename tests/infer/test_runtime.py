@@ -41,6 +41,10 @@ def test_one_session_serves_every_batch_size_with_torch_s_outputs():
     finally:
         torch.set_num_threads(threads)
     assert len(run.sessions) == 2
+    for sess, _ in run.sessions.values():  # threads sleep between runs: a spinning pool halved the single-frame pipeline
+        opts = sess.get_session_options()
+        assert opts.get_session_config_entry("session.intra_op.allow_spinning") == "0"
+        assert opts.get_session_config_entry("session.inter_op.allow_spinning") == "0"
 
 
 def _failing_export(module, examples):
