@@ -26,7 +26,11 @@ from torch import nn
 from train.run import WEIGHTS
 
 BACKENDS = ("onnxruntime", "torch")
-TOLERANCE = 1e-4  # largest difference to torch on the export example, relative to the output's scale
+# how near the export's outputs must be to torch's on the export example, relative to the outputs' scale:
+# on the whole, and at worst (seq's patches are sampled nearest-neighbour, so a float rounding upstream
+# can move a patch by a pixel and one stage's output with it: the fish's seq once differed by 7e-4 in one
+# output, 0.05 mm; an export that computes something else differs everywhere, by far more)
+TOLERANCE, WORST = 1e-3, 1e-2
 MAX_SHAPES = 12  # input shapes (without the batch) kept per network; others run eagerly in torch
 
 
@@ -69,6 +73,15 @@ def onnx_cache(run: Path | None) -> Path | None:
         return None
     st = weights.stat()
     return Path(run) / "onnx" / f"{st.st_size}-{st.st_mtime_ns}"
+
+
+def agrees(got: np.ndarray, ref: np.ndarray) -> bool:
+    """Whether outputs ``got`` match torch's ``ref``: the same shape, the mean difference within
+    :data:`TOLERANCE` and the largest within :data:`WORST` of the outputs' scale (at least 1)."""
+    if got.shape != ref.shape:
+        return False
+    diff, scale = np.abs(got.astype(np.float64) - ref), max(1.0, float(np.abs(ref).max()))
+    return bool(diff.mean() <= TOLERANCE * scale and diff.max() <= WORST * scale)
 
 
 class Compiled:
@@ -129,8 +142,8 @@ class Compiled:
             return f"ONNX Runtime cannot load the export ({type(e).__name__}: {str(e).splitlines()[0][:120]})"
         names = [i.name for i in sess.get_inputs()]  # the exporter drops inputs the network ignores
         got = sess.run(None, self._feed(inputs, names))[0]
-        diff = float(np.abs(got - ref).max()) if got.shape == ref.shape else float("inf")
-        if not diff <= TOLERANCE * max(1.0, float(np.abs(ref).max())):
+        if not agrees(got, ref):
+            diff = float(np.abs(got - ref).max()) if got.shape == ref.shape else float("inf")
             return f"ONNX Runtime differs from torch by {diff:.2g} on the export example"
         return sess, names
 

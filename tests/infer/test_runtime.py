@@ -11,7 +11,7 @@ import torch
 from torch import nn
 
 from infer import runtime
-from infer.runtime import Compiled, onnx_bytes
+from infer.runtime import Compiled, agrees, onnx_bytes
 
 
 class _Net(nn.Module):
@@ -102,3 +102,14 @@ def test_an_export_is_kept_and_read_back_and_a_stale_one_is_made_again(tmp_path,
         with torch.no_grad():
             np.testing.assert_allclose(fresh(x, c).numpy(), net(x, c).numpy(), atol=1e-5)
     assert not fresh.fell_back and kept.read_bytes() == onnx_bytes(net, (x, c))
+
+
+def test_an_export_agrees_despite_one_output_a_pixel_off_but_not_when_it_computes_something_else():
+    """seq samples its patches nearest-neighbour: one stage's output may move with a float rounding upstream."""
+    ref = np.random.default_rng(0).uniform(-1, 1, (1, 21, 3)).astype(np.float32)
+    one_off = ref.copy()
+    one_off[0, 5:15] += 7e-4  # a stage's subtree moved (the fish's seq once: 7e-4 cube units, 0.05 mm), at batch 1
+    assert agrees(ref + 1e-6, ref) and agrees(one_off, ref)
+    assert not agrees(ref + 3e-3, ref)  # every output off: another computation
+    assert not agrees(ref + np.where(np.arange(21) == 3, 0.5, 0)[None, :, None], ref)  # one keypoint far off
+    assert not agrees(ref[:, :20], ref)
