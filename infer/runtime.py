@@ -39,7 +39,9 @@ def session_options(threads: int):
     threads that sleep between runs instead of spinning: between two networks of a frame the
     estimator works in numpy, and a spinning pool took its cores. On 2 cores with 2 threads, the
     single-frame pipeline ran 2.0-2.3x faster without spinning (mouse seq 31 -> 63 FPS, hand 28 -> 57,
-    same run), and a network alone in a tight loop 1-3% slower."""
+    same run). A network alone at batch 1 runs 5% slower in a tight loop (the mouse's seq, 1.42 -> 1.49
+    ms); in ``infer eval``'s figures (one pose network, geometric detection) the difference is within
+    this machine's noise: two evals each way, seq 505 and 544 FPS spinning against 534 and 462 not."""
     import onnxruntime as ort
 
     opts = ort.SessionOptions()
