@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -69,11 +70,21 @@ ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THRE
 _ESTIMATORS: dict[Path, PoseEstimator] = {}  # per worker process: each run loaded (and its networks exported) once
 
 
-def _one_thread() -> None:
-    """A worker's libraries on one thread (OpenCV's pool would otherwise take every core in every worker)."""
+def _start_worker(parent: int) -> None:
+    """A worker's libraries on one thread (OpenCV's pool would otherwise take every core in every
+    worker), and its end when the study's process ends: killed, that process cannot shut its pool
+    down, and its workers went on tracking (and writing the sessions a resumed study writes too),
+    then waited for work for good."""
     import cv2
 
     cv2.setNumThreads(1)
+    threading.Thread(target=_exit_with, args=(parent,), daemon=True).start()
+
+
+def _exit_with(parent: int, every_s: float = 0.5) -> None:
+    while os.getppid() == parent:
+        time.sleep(every_s)
+    os._exit(1)
 
 
 def _track_one(recording: Path, run: Path, out: Path, kwargs: dict) -> dict:
@@ -95,7 +106,7 @@ def track_study(recordings: list[Path], run: Path, out: Path, jobs: int = 2, set
     # read by the workers' BLAS and OpenMP as they start (they are spawned as tasks are submitted)
     with patch.dict(os.environ, ONE_THREAD):
         with ProcessPoolExecutor(max_workers=max(1, min(jobs, len(recordings))), mp_context=multiprocessing.get_context("spawn"),
-                                 initializer=_one_thread) as pool:
+                                 initializer=_start_worker, initargs=(os.getpid(),)) as pool:
             kw = {"settings": settings or TrackSettings(), **kwargs}
             futures = {pool.submit(_track_one, rec, run, out, kw): rec for rec in recordings}
             with tqdm(total=len(recordings), unit="recording", desc=f"track {len(recordings)} recordings", disable=not progress) as bar:

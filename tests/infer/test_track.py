@@ -3,6 +3,11 @@ a kill, two formats, bad inputs, and the command line's four outputs."""
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import av
@@ -315,6 +320,54 @@ def test_a_study_over_two_jobs_writes_what_each_recording_alone_writes(seq, run:
         for ext in (".h5", ".csv"):
             assert (tmp_path / "together" / f"{name}{ext}").read_bytes() == (tmp_path / "alone" / f"{name}{ext}").read_bytes()
     assert not list((tmp_path / "together").glob("cut*.h5"))
+
+
+def _workers_of(pid: int) -> list[int]:
+    """The study's worker processes: children of ``pid`` started by multiprocessing's spawn."""
+    out = []
+    for d in Path("/proc").iterdir():
+        try:
+            if d.name.isdigit() and int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid \
+                    and b"spawn_main" in (d / "cmdline").read_bytes():
+                out.append(int(d.name))
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
+def _running(pid: int) -> bool:
+    """Whether ``pid`` exists and is not a zombie (an orphan's reaper may never wait for it)."""
+    try:
+        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="finds the workers in /proc")
+def test_a_killed_study_leaves_no_worker_tracking_on(seq, run: Path, tmp_path: Path) -> None:
+    """SIGKILL to ``infer track A B --jobs 2``: its workers end within seconds. Before, they went on
+    tracking as orphans, then waited for work for good, writing the sessions a resumed study writes too."""
+    rec, _ = seq
+    for name in ("a", "b"):
+        write_stack(tmp_path / f"{name}.npy", np.concatenate([rec.frames] * 30))  # 960 frames: still at work when killed
+    proc = subprocess.Popen([sys.executable, "-m", "infer", "track", str(tmp_path / "a.npy"), str(tmp_path / "b.npy"), "--run", str(run),
+                             "--out", str(tmp_path / "out"), "--jobs", "2", "--intrinsics", "285.15,285.15,160,120", "--chunk", "8",
+                             "--video-frames", "0"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers, deadline = [], time.time() + 120
+    while len(workers) < 2 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+        workers = _workers_of(proc.pid)
+    assert len(workers) == 2, "the study's two workers never started"
+    time.sleep(3)  # at work: loading the run, tracking
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.time() + 10
+    while any(_running(w) for w in workers) and time.time() < deadline:
+        time.sleep(0.2)
+    left = [w for w in workers if _running(w)]
+    for w in left:
+        os.kill(w, signal.SIGKILL)
+    assert not left
 
 
 def test_a_study_refuses_two_recordings_with_one_session_name(run: Path, tmp_path: Path) -> None:
