@@ -11,6 +11,7 @@ quarter cube): whatever does not move cannot be the peak.
 from __future__ import annotations
 
 import weakref
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -111,24 +112,28 @@ class CentreDetector:
               min_score: float = 0.02) -> list[tuple[float, np.ndarray]]:
         """Up to ``top`` local maxima of the heatmap (within :data:`PEAK_CELLS` output cells), the
         strongest first, as (score, 3D centre (3,) mm); scores below ``min_score`` left out."""
+        return list(self.each_peak(depth_mm, k, background, top, min_score))
+
+    def each_peak(self, depth_mm: np.ndarray, k: Intrinsics, background: np.ndarray | None = None, top: int = 5,
+                  min_score: float = 0.02) -> Iterator[tuple[float, np.ndarray]]:
+        """:meth:`peaks` one at a time, each 3D centre found only when asked for: a caller that stops
+        at the first peak it accepts (:meth:`infer.estimator.PoseEstimator.verified`) skips the rest."""
         got = self.scored(depth_mm, k, background)
         if isinstance(got, str):
-            return []
+            return
         out, gm = got
         heat = torch.sigmoid(out[0, : -(-gm.h // OUT_STRIDE), : -(-gm.w // OUT_STRIDE)])
         r = PEAK_CELLS
         is_peak = (heat == F.max_pool2d(heat[None, None], 2 * r + 1, 1, r)[0, 0]) & (heat >= min_score)
         cells = torch.nonzero(is_peak)
         scores = heat[is_peak]
-        found = []
         for o in torch.argsort(scores, descending=True)[:top].tolist():
             i, j = cells[o].tolist()
             dx, dy = (float(v) for v in out[1:3, i, j].clamp(-0.5, 0.5))
             uv = gm.to_frame((np.array([j + dx, i + dy]) + 0.5) * OUT_STRIDE - 0.5)
             c = centre_from_peak(depth_mm, k, uv, WINDOW_CELLS * max(gm.sx, gm.sy), self.target.reach.depth)
             if c is not None:
-                found.append((float(scores[o]), c))
-        return found
+                yield float(scores[o]), c
 
     def detect(self, depth_mm: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
         """The object's centre in a full frame (H, W) mm, or not found with a reason."""

@@ -226,7 +226,8 @@ class PoseEstimator:
         v = self.verifier
         heat: list[tuple[np.ndarray, Proposal]] = []
         probs: list[float] = []
-        for peak in proposals(d, k, self.centre, None, background, v.cfg.top):
+        peaks = () if self.centre is None else self.centre.each_peak(d, k, background, v.cfg.top)  # each found when reached
+        for peak in (Proposal(c, "heatmap", s) for s, c in peaks):
             joined = distinct(heat + self.refined(d, k, [peak]), DISTINCT * self.cube_mm)
             if len(joined) == len(heat):  # empty, or the same candidate as an earlier peak
                 continue

@@ -165,7 +165,14 @@ class _Proposers:
     refined, verified = PoseEstimator.refined, PoseEstimator.verified
 
     def __init__(self, peaks: list[float], blob: float | None, probs: dict[float, float]):
-        self.centre = SimpleNamespace(peaks=lambda d, k, bg, top: [(0.5, np.array([x, 0.0, 700.0])) for x in peaks])
+        self.located: list[float] = []  # the peaks whose 3D centre was asked for
+
+        def each_peak(d, k, bg, top):
+            for x in peaks:
+                self.located.append(x)
+                yield 0.5, np.array([x, 0.0, 700.0])
+
+        self.centre = SimpleNamespace(each_peak=each_peak, peaks=lambda d, k, bg, top: list(each_peak(d, k, bg, top)))
         self.blob = Detection(None if blob is None else np.array([blob, 0.0, 700.0]), "no blob")
         self.verifier, self.geometric_calls = _ByX(probs), 0
 
@@ -192,8 +199,8 @@ def test_the_geometric_detector_runs_only_when_no_heatmap_peak_clears_the_verifi
     est = _Proposers(peaks, blob, probs)
     got = est.verified(d, k)
     assert est.geometric_calls == calls
-    if not calls:
-        assert est.verifier.judged == [x for x in peaks if x <= found_x]
+    if not calls:  # nor are the later peaks' centres found
+        assert est.verifier.judged == est.located == [x for x in peaks if x <= found_x]
     assert got.found == (found_x is not None) and (found_x is None or got.center[0] == found_x)
     if calls:
         every = est.refined(d, k, proposals(d, k, est.centre, est.blob))
