@@ -122,18 +122,30 @@ def floor_margin(z_mm: np.ndarray | float) -> np.ndarray:
     return 3 * noise_mm(z_mm) + 1.0
 
 
+def cross_rows(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Row-wise cross products (N, 3) of (N, 3) arrays, written out as np.cross computes them (the
+    same bits) without its axis handling: 5.4 against 15 us for RANSAC's few dozen tries."""
+    n = np.empty_like(u)
+    n[:, 0] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
+    n[:, 1] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
+    n[:, 2] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    return n
+
+
 def fit_plane(triples: np.ndarray, points: np.ndarray, tol: float, max_tilt_deg: float = 45.0) -> Plane | None:
     """RANSAC: of the planes through point triples (I, 3, 3) mm whose normal (towards the camera)
     is within ``max_tilt_deg`` of the optical axis (a floor seen from above, not a wall's face), the
     one with most of ``points`` (N, 3) within ``tol``, refitted twice by least squares to them."""
-    n = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
+    n = cross_rows(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
     norm = np.linalg.norm(n, axis=1)
     n = n / np.maximum(norm, 1e-9)[:, None] * np.where(n[:, 2] > 0, -1, 1)[:, None]
     ok = (norm > 1e-6) & (-n[:, 2] > np.cos(np.radians(max_tilt_deg)))
     if not ok.any():
         return None
     d = (n * triples[:, 0]).sum(1)
-    best = int(np.argmax(np.where(ok, (np.abs(points @ n.T - d) < tol).sum(0), -1)))
+    dist = points @ n.T  # in place: the same figures without two more (N, I) arrays
+    dist -= d
+    best = int(np.argmax(np.where(ok, np.count_nonzero(np.abs(dist, out=dist) < tol, axis=0), -1)))
     normal, offset = n[best].astype(np.float64), float(d[best])
     for _ in range(2):
         inl = points[np.abs(points @ normal - offset) < tol].astype(np.float64)

@@ -20,7 +20,7 @@ import torch
 
 from infer.centre_detector import CentreDetector
 from infer.confidence import confidence
-from infer.detect import Detection, Grid, Plane, Target, detect, floor_plane, make_grid
+from infer.detect import Detection, Grid, Plane, Target, cross_rows, detect, floor_plane, make_grid
 from infer.runtime import Compiled, onnx_cache
 from infer.verify import Proposal, Verifier, distinct, proposals
 from synth.camera import Intrinsics
@@ -136,10 +136,7 @@ def training_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
     idx = _ransac_tries(len(p))
     a = p[idx[:, 0]]
     u, v = p[idx[:, 1]] - a, p[idx[:, 2]] - a
-    normals = np.empty_like(u)
-    normals[:, 0] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
-    normals[:, 1] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
-    normals[:, 2] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    normals = cross_rows(u, v)
     norms = np.sqrt(np.einsum("ij,ij->i", normals, normals))
     ok = norms >= 1e-9
     if not ok.all():

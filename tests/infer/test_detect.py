@@ -253,3 +253,14 @@ def test_confidence_is_lower_around_a_wall_top_than_around_the_mouse(para: Path)
     wall = est.estimate(depth, PRIMESENSE, at=wall_top)
     assert wall.found and np.linalg.norm(wall.center - wall_top) < 80  # the crop is cut there
     assert wall.confidence < 0.5 * mouse.confidence, (wall.confidence, mouse.confidence)
+
+
+def test_cross_rows_gives_numpys_cross_products_bit_for_bit() -> None:
+    """RANSAC's written-out cross products: the same planes as np.cross would give, to the last bit."""
+    from infer.detect import cross_rows
+
+    rng = np.random.default_rng(5)
+    for dtype in (np.float32, np.float64):
+        u, v = (rng.normal(0, 300, (257, 3)).astype(dtype) for _ in range(2))
+        got = cross_rows(u, v)
+        assert got.dtype == dtype and np.array_equal(got, np.cross(u, v))
