@@ -14,7 +14,6 @@ stages takes 5-10 s, a first estimate with torch's tracing 2.
 from __future__ import annotations
 
 import io
-import os
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,7 +22,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from train.run import WEIGHTS
+from train.run import WEIGHTS, atomic_write
 
 BACKENDS = ("onnxruntime", "torch")
 # how near the export's outputs must be to torch's on the export example, relative to the outputs' scale:
@@ -167,9 +166,7 @@ class Compiled:
             return
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-            tmp.write_bytes(model)
-            os.replace(tmp, path)
+            atomic_write(path, lambda tmp: tmp.write_bytes(model))
         except OSError:
             pass
 

@@ -88,7 +88,7 @@ def test_an_export_is_kept_and_read_back_and_a_stale_one_is_made_again(tmp_path,
     x, c = torch.rand(2, 1, 16, 16), torch.rand(2, 3)
     Compiled(net, "onnxruntime", cache=tmp_path)(x, c)
     kept = tmp_path / "1x16x16_3.onnx"
-    assert kept.is_file() and not list(tmp_path.glob(".*.tmp"))
+    assert kept.is_file() and not list(tmp_path.glob("*.tmp*"))  # no temporary file left (train.run.atomic_write's name)
     monkeypatch.setattr(runtime, "onnx_bytes", _failing_export)
     again = Compiled(net, "onnxruntime", cache=tmp_path)
     with torch.no_grad():
