@@ -36,6 +36,10 @@ RECENTRE = 1
 DETECTOR_RUN = "detector-fast"  # a learned centre detector's run folder, beside the pose run (runs/<object>/)
 VERIFIER_RUN = "verifier-fast"  # a detection verifier's run folder, beside the pose run
 DISTINCT = 0.2  # refined proposals nearer than this (cubes) to an earlier one are the same candidate
+# When the verifier vouches for no candidate, its likeliest few are cropped again around the pose
+# network's estimate there and judged once more: the verifier is sharp to centring (1.00 at the true
+# centre, 0.00-0.70 at 20-90 mm from it) and the network re-centres the cube as training's crops are.
+RESCUE = 3
 
 
 def find_run(run: Path, choice: str | Path | None, beside: str, what: str, trainer: str) -> Path | None:
@@ -235,7 +239,23 @@ class PoseEstimator:
         both = distinct(heat + self.refined(d, k, proposals(d, k, None, self.geometric(d, k, background))), DISTINCT * self.cube_mm)
         if len(both) > len(heat):  # the geometric blob is a candidate of its own
             probs.append(float(v.probabilities(d, k, [both[-1][0]])[0]))
-        return v.choose(d, k, both, np.array(probs))
+        chosen = v.choose(d, k, both, np.array(probs))
+        return chosen if chosen.found else self.rescued(d, k, both, np.array(probs), chosen)
+
+    def rescued(self, d: np.ndarray, k: Intrinsics, candidates: list[tuple[np.ndarray, Proposal]], probs: np.ndarray,
+                refused: Detection) -> Detection:
+        """The first of the :data:`RESCUE` likeliest ``candidates`` (their verifier ``probs``) that the
+        verifier vouches for once the cube is re-centred on the pose network's estimate there; else
+        ``refused``, the verifier's "no object"."""
+        v = self.verifier
+        for j in np.argsort(-probs, kind="stable")[:RESCUE]:
+            c, prop = candidates[j]
+            kp = self.predict_batch([self.crop_at(d, k, c)])[0]
+            centre = self.crop_at(d, k, kp.mean(0).astype(np.float64))[1]
+            p = float(v.probabilities(d, k, [centre])[0])
+            if p >= (v.cfg.threshold_agreed if prop.agreed else v.cfg.threshold):
+                return Detection(centre, plane=prop.plane, score=p)
+        return refused
 
     def geometric(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
         """The geometric detector (:mod:`infer.detect`) on a checked frame, with the background's

@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from infer.detect import Detection, Target
-from infer.estimator import VERIFIER_RUN, PoseEstimator, find_verifier
+from infer.estimator import RESCUE, VERIFIER_RUN, PoseEstimator, find_verifier
 from infer.verify import Proposal, Verifier, distinct, proposals
 from synth.camera import Intrinsics
 from tests.infer.test_centre_detector import CUBE, REACH, SMALL, scene
@@ -162,10 +162,12 @@ class _Proposers:
     """What PoseEstimator.verified asks of its estimator: heatmap peaks, a geometric blob (counted), refinement."""
 
     cube_mm = 100.0
-    refined, verified = PoseEstimator.refined, PoseEstimator.verified
+    refined, verified, rescued = PoseEstimator.refined, PoseEstimator.verified, PoseEstimator.rescued
 
-    def __init__(self, peaks: list[float], blob: float | None, probs: dict[float, float]):
+    def __init__(self, peaks: list[float], blob: float | None, probs: dict[float, float],
+                 moves: dict[float, float] | None = None):
         self.located: list[float] = []  # the peaks whose 3D centre was asked for
+        self.moves = moves or {}  # the pose network's estimate at a centre's x: its keypoints' centroid x (default: there)
 
         def each_peak(d, k, bg, top):
             for x in peaks:
@@ -178,6 +180,12 @@ class _Proposers:
 
     def refine(self, d, k, c) -> np.ndarray:
         return np.asarray(c, np.float64)
+
+    def crop_at(self, d, k, c) -> tuple[None, np.ndarray]:
+        return None, np.asarray(c, np.float64)
+
+    def predict_batch(self, crops) -> np.ndarray:
+        return np.array([[[self.moves.get(float(c[0]), float(c[0])), 0.0, 700.0]] * 2 for _, c in crops])
 
     def geometric(self, d, k, background=None) -> Detection:
         self.geometric_calls += 1
@@ -206,6 +214,31 @@ def test_the_geometric_detector_runs_only_when_no_heatmap_peak_clears_the_verifi
         every = est.refined(d, k, proposals(d, k, est.centre, est.blob))
         want = _ByX(probs).choose(d, k, every)
         assert (want.found, want.score) == (got.found, got.score) and (not want.found or (want.center == got.center).all())
+
+
+@pytest.mark.parametrize("peaks, probs, moves, found_x", [
+    # refused where proposed, the likeliest first re-centred by the pose network and vouched for there
+    ([0.0, 200.0], {0.0: 0.3, 200.0: 0.5, 30.0: 0.97, 230.0: 0.95}, {0.0: 30.0, 200.0: 230.0}, 230.0),
+    # only the RESCUE likeliest are tried: the fourth would clear the threshold once re-centred
+    ([0.0, 200.0, 400.0, 600.0], {0.0: 0.4, 200.0: 0.3, 400.0: 0.2, 600.0: 0.1, 630.0: 0.99}, {600.0: 630.0}, None),
+    # an empty scene: re-centred, still nothing
+    ([0.0, 200.0], {0.0: 0.1, 200.0: 0.05, 40.0: 0.2, 210.0: 0.3}, {0.0: 40.0, 200.0: 210.0}, None),
+])
+def test_refused_candidates_are_judged_again_where_the_pose_network_recentres_them(peaks, probs, moves, found_x):
+    """The verifier is sharp to centring, so its RESCUE likeliest refused candidates are cropped again around the pose
+    network's estimate and judged once more: the first that clears the threshold is the detection, at the re-centred
+    cube and with its probability; otherwise the verifier's own "no object" stands (hand-computed cases)."""
+    assert RESCUE == 3
+    d, k = np.zeros((8, 8), np.float32), SMALL
+    est = _Proposers(peaks, None, probs, moves)
+    got = est.verified(d, k)
+    assert got.found == (found_x is not None)
+    if found_x is None:
+        assert "below the verifier's threshold" in got.reason
+    else:
+        assert got.center[0] == found_x and got.score == probs[found_x]
+    tried = sorted(peaks, key=lambda x: -probs[x])[:RESCUE]
+    assert est.verifier.judged[len(peaks):] == [moves.get(x, x) for x in tried][: len(est.verifier.judged) - len(peaks)]
 
 
 def test_a_proposal_on_a_fish_mid_water_stays_a_candidate_where_refinement_finds_no_floor():
