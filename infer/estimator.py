@@ -221,7 +221,8 @@ class PoseEstimator:
         """The first of the heatmap's peaks, strongest first, that the verifier vouches for (its own
         threshold); only when none does, the geometric detector too and the verifier's choice among
         them all: the geometric blob either joins a peak (both agree: the lower threshold) or stands
-        as one more candidate. Peaks are refined and judged one at a time, so a frame whose strongest
+        as one more candidate; when it vouches for none of them, :meth:`rescued` re-centres the likeliest
+        few on the pose network's estimate. Peaks are refined and judged one at a time, so a frame whose strongest
         peak is the object costs one refinement and one verifier call, not one per peak plus the
         geometric detector (several times the heatmap's cost)."""
         v = self.verifier

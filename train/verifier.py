@@ -58,6 +58,7 @@ class VerifierConfig:
     neg_frac: float = 0.4  # ... this far or farther is not
     top: int = 5  # heatmap peaks proposed per frame
     jitter: float = 0.08  # the true centroid's extra positives: jittered by this (cubes, sd)
+    void: float = 0.0  # training: chance that the context shows a drop-off or a narrow arm (see void_edges)
     steps: int = 3000
     batch: int = 64
     lr: float = 2e-3
@@ -166,10 +167,32 @@ def mine(folder: Path, propose: Proposer, refine: Callable[[np.ndarray, Intrinsi
     return Examples(np.stack(xs), np.array(ys, np.float32), np.array(fs), np.array(agreed, bool), np.array(present))
 
 
-def augment(x: np.ndarray, rng: np.random.Generator, transpose: bool) -> np.ndarray:
-    """Random flips (and, seen from above, transposes) of a batch (B, 2, px, px)."""
+VOID_REACH = (0.15, 0.6)  # void_edges: an edge this far from the centre (cubes)
+
+
+def void_edges(ctx: np.ndarray, rng: np.random.Generator, context: float) -> np.ndarray:
+    """A context crop (px, px) with everything beyond a random edge, or outside a random strip
+    through the centre, made void (+1, as holes and what lies beyond the clip): an elevated maze's
+    arm or a table's edge, which open fields never show. Without it a verifier trained on open
+    fields and cages takes the drop beside a mouse on a plus-maze arm as proof of no mouse (the
+    held-out mazes: 36% of true centres cleared the mouse's threshold, 78% with the void filled in)."""
+    px = ctx.shape[-1]
+    theta = rng.uniform(0.0, np.pi)
+    r = rng.uniform(*VOID_REACH) * px / context
+    v, u = np.mgrid[0:px, 0:px] - (px - 1) / 2
+    s = u * np.cos(theta) + v * np.sin(theta)
+    far = np.abs(s) > r if rng.random() < 0.5 else s > r
+    return np.where(far, np.float32(1.0), ctx)
+
+
+def augment(x: np.ndarray, rng: np.random.Generator, transpose: bool, void: float = 0.0,
+            context: float = 2.5) -> np.ndarray:
+    """Random flips (and, seen from above, transposes) of a batch (B, 2, px, px); with chance
+    ``void``, the context channel's :func:`void_edges`."""
     out = x.copy()
     for b in range(len(out)):
+        if void and rng.random() < void:
+            out[b, 1] = void_edges(out[b, 1], rng, context)
         if rng.random() < 0.5:
             out[b] = out[b, :, :, ::-1]
         if transpose and rng.random() < 0.5:
@@ -233,7 +256,7 @@ def fit(cfg: VerifierConfig, ex: Examples, progress: bool = True) -> CropNet:
     for step in range(cfg.steps):
         model.train()
         idx = batch_indices(len(ex.labels), cfg.batch, step, cfg.seed)
-        x = torch.from_numpy(augment(ex.inputs[idx], rng, cfg.view == "top"))
+        x = torch.from_numpy(augment(ex.inputs[idx], rng, cfg.view == "top", cfg.void, cfg.context))
         loss = F.binary_cross_entropy_with_logits(model(x), torch.from_numpy(ex.labels[idx]), pos_weight=pos_weight)
         opt.zero_grad()
         loss.backward()

@@ -18,9 +18,11 @@ from infer.verify import Proposal, Verifier, distinct, proposals
 from synth.camera import Intrinsics
 from tests.infer.test_centre_detector import CUBE, REACH, SMALL, scene
 from train.verifier import (
+    VOID_REACH,
     CropNet,
     Examples,
     VerifierConfig,
+    augment,
     choose_thresholds,
     fit,
     frame_best,
@@ -28,6 +30,7 @@ from train.verifier import (
     label_of,
     probabilities,
     verifier_input,
+    void_edges,
 )
 
 CFG = VerifierConfig(cube_mm=CUBE, px=24, width=8, steps=250, batch=32, lr=5e-3)
@@ -80,6 +83,31 @@ def candidates(d: np.ndarray, c: np.ndarray | None, rng: np.random.Generator) ->
     z = float(d[int(v), int(u)])
     out = [nearest_point(d, SMALL), np.array([(u - SMALL.cx) / SMALL.fx * z, (v - SMALL.cy) / SMALL.fy * z, z])]
     return out + ([] if c is None else [c])
+
+
+def test_void_edges_keep_the_centre_and_make_a_drop_off_or_an_arm_beyond_it():
+    """The augmentation that shows a verifier elevated mazes' drop-offs: within VOID_REACH[0] cubes of the centre nothing
+    changes, what changes becomes void (+1), and the void is a half-plane or the outside of a strip through the centre
+    (so it is the same at mirrored pixels for a strip: checked against the half-plane/strip count of the draws)."""
+    px, context = 32, 2.5
+    ctx = np.linspace(-0.9, 0.5, px * px, dtype=np.float32).reshape(px, px)
+    v, u = np.mgrid[0:px, 0:px] - (px - 1) / 2
+    inner = np.hypot(u, v) <= VOID_REACH[0] * px / context
+    rng, strips = np.random.default_rng(0), 0
+    for _ in range(200):
+        out = void_edges(ctx, rng, context)
+        changed = out != ctx
+        assert changed.any() and not changed[inner].any() and (out[changed] == 1.0).all()
+        strips += bool((changed == changed[::-1, ::-1]).all())
+    assert 70 <= strips <= 130  # half the draws are strips, symmetric about the centre; a half-plane never is
+
+
+def test_verifier_augmentation_without_void_draws_as_before():
+    """void=0 consumes no random numbers: a run trained before the option existed trains the same again."""
+    x = np.random.default_rng(1).uniform(-1, 1, (6, 2, 16, 16)).astype(np.float32)
+    old = augment(x, np.random.default_rng(3), True)
+    assert np.array_equal(old, augment(x, np.random.default_rng(3), True, void=0.0))
+    assert not np.array_equal(old, augment(x, np.random.default_rng(3), True, void=1.0))
 
 
 @pytest.fixture(scope="module")
