@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch import nn
 
 from infer.centre_detector import CentreDetector
 from infer.confidence import confidence
@@ -25,13 +26,16 @@ from infer.runtime import Compiled, onnx_cache
 from infer.verify import Proposal, Verifier, distinct, proposals
 from synth.camera import Intrinsics
 from train.data import floor_of
+from train.models import Seq
 from train.preprocess import denormalize_joints, object_crop, refine_center
 from train.run import load_model
 
 # Full frames: after the first estimate, crop again around its keypoint centroid (training crops are
 # centred on the true one) and estimate again. The detected centre of a hand is pulled towards the
 # forearm (median 40 mm off): test_full mean, para, 100 frames, 0 -> 1 pass: hand 49.4 -> 21.8 mm,
-# fish 3.28 -> 3.24, mouse 10.69 -> 10.89.
+# fish 3.28 -> 3.24, mouse 10.69 -> 10.89. A seq run's passes before the last are its para alone
+# (ParaPass): A/B on test_full, single-frame pipeline FPS 1.12x (mouse) and 1.41x (hand); mean over
+# found frames on 400 more frames per object mouse 9.13 -> 9.17 mm, fish 4.38 -> 4.54 (+3.5%).
 RECENTRE = 1
 DETECTOR_RUN = "detector-fast"  # a learned centre detector's run folder, beside the pose run (runs/<object>/)
 VERIFIER_RUN = "verifier-fast"  # a detection verifier's run folder, beside the pose run
@@ -156,6 +160,18 @@ def training_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
     return n[best], float(d[best])
 
 
+class ParaPass(nn.Module):
+    """A seq network's para estimate alone, on seq's crop: where the re-centring pass crops. Its
+    keypoints' centroid is what that pass needs, and it costs a fraction of the stages."""
+
+    def __init__(self, seq: Seq):
+        super().__init__()
+        self.seq = seq
+
+    def forward(self, image: torch.Tensor, center: torch.Tensor) -> torch.Tensor:
+        return self.seq.para(self.seq.para_view(image))
+
+
 class PoseEstimator:
     """Load a run (para, seq with its para, or any other method) and estimate poses."""
 
@@ -167,6 +183,9 @@ class PoseEstimator:
         self.centre = None if detector is None else CentreDetector.load(detector, self.target, backend)
         self.verifier = None if verifier is None else Verifier.load(verifier, self.target, backend)
         self.net = Compiled(self.model, backend, f"{run}: pose network", onnx_cache(run))
+        cache = onnx_cache(run)
+        self.first_net = self.net if not isinstance(self.model, Seq) else Compiled(  # the passes that only re-centre
+            ParaPass(self.model), backend, f"{run}: its para pass", None if cache is None else cache / "para-pass")
         self._background: tuple[weakref.ref, Intrinsics, Grid, Plane | None] | None = None
 
     @classmethod
@@ -182,14 +201,16 @@ class PoseEstimator:
         return cls(run, cfg, skel, model, cube, recentre, find_detector(run, detector), find_verifier(run, verifier), backend)
 
     @torch.no_grad()
-    def predict_crops(self, images: torch.Tensor, centers: torch.Tensor) -> np.ndarray:
-        """Normalised crops (B, 1, R, R) and their centres (B, 3) mm -> keypoints (B, T, 3) mm."""
-        return denormalize_joints(self.net(images, centers).double(), centers.double(), self.cube_mm).numpy()
+    def predict_crops(self, images: torch.Tensor, centers: torch.Tensor, first: bool = False) -> np.ndarray:
+        """Normalised crops (B, 1, R, R) and their centres (B, 3) mm -> keypoints (B, T, 3) mm;
+        ``first``: a pass that only re-centres the cube (a seq run's para estimate, :class:`ParaPass`)."""
+        net = self.first_net if first else self.net
+        return denormalize_joints(net(images, centers).double(), centers.double(), self.cube_mm).numpy()
 
-    def predict_batch(self, crops: Sequence[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
-        """(network input, centre mm) pairs -> keypoints (B, T, 3) mm."""
+    def predict_batch(self, crops: Sequence[tuple[np.ndarray, np.ndarray]], first: bool = False) -> np.ndarray:
+        """(network input, centre mm) pairs -> keypoints (B, T, 3) mm (``first``: see :meth:`predict_crops`)."""
         images = torch.from_numpy(np.stack([c[0] for c in crops]))[:, None]
-        return self.predict_crops(images, torch.from_numpy(np.stack([c[1] for c in crops])).float())
+        return self.predict_crops(images, torch.from_numpy(np.stack([c[1] for c in crops])).float(), first)
 
     def background_model(self, background: np.ndarray, k: Intrinsics, shape: tuple[int, int]) -> tuple[Grid, Plane | None]:
         """The background's detection grid and floor plane (top view), made once per background array."""
@@ -251,7 +272,7 @@ class PoseEstimator:
         v = self.verifier
         for j in np.argsort(-probs, kind="stable")[:RESCUE]:
             c, prop = candidates[j]
-            kp = self.predict_batch([self.crop_at(d, k, c)])[0]
+            kp = self.predict_batch([self.crop_at(d, k, c)], first=True)[0]
             centre = self.crop_at(d, k, kp.mean(0).astype(np.float64))[1]
             p = float(v.probabilities(d, k, [centre])[0])
             if p >= (v.cfg.threshold_agreed if prop.agreed else v.cfg.threshold):
@@ -343,10 +364,10 @@ class PoseEstimator:
             return out
         frames = {i: prepared[i][3:] for i in found}
         crops = [prepared[i][:2] for i in found]
-        kps, first = self.predict_batch(crops), None
-        for _ in range(self.recentre):
+        kps, first = self.predict_batch(crops, first=self.recentre > 0), None
+        for r in range(self.recentre):
             crops = [self.crop_at(*frames[i], kp.mean(0).astype(np.float64)) for i, kp in zip(found, kps, strict=True)]
-            kps, first = self.predict_batch(crops), kps
+            kps, first = self.predict_batch(crops, first=r < self.recentre - 1), kps
         for j, i in enumerate(found):
             plane = prepared[i][2].plane
             if self.verifier is not None:  # how likely the cube holds the object: the detection's, or at the crop

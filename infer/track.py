@@ -237,9 +237,10 @@ class Tracker:
         cen = torch.from_numpy(np.concatenate([centers, np.tile([[0, 0, 1000.0]], (pad, 1))]).astype(np.float32))
         return img, cen
 
-    def network(self, images: np.ndarray, centers: np.ndarray) -> np.ndarray:
-        """Crops (B, R, R) and centres (B, 3) mm -> keypoints (B, T, 3) mm."""
-        return self.est.predict_crops(*self._padded(images, centers))[: len(images)]
+    def network(self, images: np.ndarray, centers: np.ndarray, first: bool = False) -> np.ndarray:
+        """Crops (B, R, R) and centres (B, 3) mm -> keypoints (B, T, 3) mm (``first``: a pass that
+        only re-centres, :meth:`infer.estimator.PoseEstimator.predict_crops`)."""
+        return self.est.predict_crops(*self._padded(images, centers), first)[: len(images)]
 
     def para_twists(self, images: np.ndarray) -> np.ndarray:
         """para's twists (B, T, 6) of crops (B, R, R): about the home frame's origin, translation in
@@ -517,7 +518,7 @@ class Tracker:
                 centers = np.stack([self.refine(frames[i], c) for i, c in zip(idx, centers, strict=True)])
                 images = np.stack([self.crop(frames[i], c) for i, c in zip(idx, centers, strict=True)])
             with self.timer("network"):
-                kps = self.network(images, centers)
+                kps = self.network(images, centers, first=p < self.est.recentre)
             if p < self.est.recentre:
                 centers = kps.mean(1)
         with self.timer("confidence"):

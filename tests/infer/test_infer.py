@@ -152,6 +152,26 @@ def test_compiled_networks_give_the_eager_models_keypoints(runs: Path, backend: 
     assert (len(est.net.sessions), len(est.net.graphs)) == ((1, 0) if backend == "onnxruntime" else (0, 2))
 
 
+def test_a_seq_run_recentres_with_its_para_alone(runs: Path) -> None:
+    """The passes that only re-centre the cube run a seq network's para on seq's crop: the same keypoints as the whole
+    seq network with no stage applied (Seq.refine's path, the oracle), through ONNX Runtime; a para run has one network."""
+    import torch
+
+    est = PoseEstimator.load(runs / "mouse" / "seq-tiny")
+    torch.manual_seed(4)
+    for p in est.model.stages.parameters():  # stages that act, so that the full network differs from its para
+        p.data.add_(0.05 * torch.randn_like(p))
+    px = est.cfg.model_px
+    images, centers = torch.rand(3, 1, px, px) * 2 - 1, torch.tensor([[5.0, -3.0, 650.0]]).repeat(3, 1)
+    with torch.no_grad():
+        no_stage = est.model(images, centers, upto=0).double() * est.cube_mm / 2 + centers.double()[:, None]
+    first, full = est.predict_crops(images, centers, first=True), est.predict_crops(images, centers)
+    assert np.abs(first - no_stage.numpy()).max() < 1e-3 and np.abs(full - first).max() > 0.1  # mm
+    assert est.first_net is not est.net and not est.first_net.fell_back
+    para = PoseEstimator.load(runs / "mouse" / "para-tiny")
+    assert para.first_net is para.net
+
+
 def test_calls_per_second_leaves_out_a_graph_s_slow_first_calls():
     """A callable whose first two calls are slow (as a traced graph's) times at its steady rate."""
     from infer.timing import calls_per_second

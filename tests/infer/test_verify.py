@@ -212,7 +212,8 @@ class _Proposers:
     def crop_at(self, d, k, c) -> tuple[None, np.ndarray]:
         return None, np.asarray(c, np.float64)
 
-    def predict_batch(self, crops) -> np.ndarray:
+    def predict_batch(self, crops, first: bool = False) -> np.ndarray:
+        assert first  # a pass that only re-centres: a seq run's para alone
         return np.array([[[self.moves.get(float(c[0]), float(c[0])), 0.0, 700.0]] * 2 for _, c in crops])
 
     def geometric(self, d, k, background=None) -> Detection:
