@@ -428,7 +428,7 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "strongest first by the verifier (`train.verifier`, "
              "2000 steps on proposals mined from the same frames, the mouse's 5000 at width 24; thresholds chosen on `detect_val`); "
              "only when it vouches for none does the geometric blob join them, and it picks one; when it vouches for none of them, "
-             "its 3 likeliest are cropped again around the pose network's estimate there and judged once more, or it says absent "
+             "its likeliest is cropped again around the pose network's estimate there and judged once more, or it says absent "
              "(`PoseEstimator.rescued`). A seq run's re-centring pass (and that estimate) is its para alone. "
              f"The networks run through ONNX Runtime (`infer.runtime`). {VERIFIER_RUNS} "
              "Errors over the report's keypoint set (NYU-14 for the hand). A mean over found frames always stands beside the found "

@@ -40,10 +40,15 @@ RECENTRE = 1
 DETECTOR_RUN = "detector-fast"  # a learned centre detector's run folder, beside the pose run (runs/<object>/)
 VERIFIER_RUN = "verifier-fast"  # a detection verifier's run folder, beside the pose run
 DISTINCT = 0.2  # refined proposals nearer than this (cubes) to an earlier one are the same candidate
-# When the verifier vouches for no candidate, its likeliest few are cropped again around the pose
-# network's estimate there and judged once more: the verifier is sharp to centring (1.00 at the true
-# centre, 0.00-0.70 at 20-90 mm from it) and the network re-centres the cube as training's crops are.
-RESCUE = 3
+# When the verifier vouches for no candidate, its likeliest is cropped again around the pose network's
+# estimate there and judged once more: the verifier is sharp to centring (1.00 at the true centre,
+# 0.00-0.70 at 20-90 mm from it) and the network re-centres the cube as training's crops are. Frames
+# found right of those with the object, test_full + sequences + 400 more per object, none -> this:
+# mouse 483 -> 487 of 524, fish 510 -> 526 of 557, hand 502 -> 509 of 533; empty frames reported
+# unchanged (1, 0, 1). The 3 likeliest found 0-2 more, but reported one more empty hand frame, at
+# 3x the cost; a likeliest under RESCUE_MIN is not tried (a third fewer calls, the same frames found).
+RESCUE = 1
+RESCUE_MIN = 0.003
 
 
 def find_run(run: Path, choice: str | Path | None, beside: str, what: str, trainer: str) -> Path | None:
@@ -266,11 +271,13 @@ class PoseEstimator:
 
     def rescued(self, d: np.ndarray, k: Intrinsics, candidates: list[tuple[np.ndarray, Proposal]], probs: np.ndarray,
                 refused: Detection) -> Detection:
-        """The first of the :data:`RESCUE` likeliest ``candidates`` (their verifier ``probs``) that the
-        verifier vouches for once the cube is re-centred on the pose network's estimate there; else
-        ``refused``, the verifier's "no object"."""
+        """The first of the :data:`RESCUE` likeliest ``candidates`` (their verifier ``probs``, at least
+        :data:`RESCUE_MIN`) that the verifier vouches for once the cube is re-centred on the pose
+        network's estimate there; else ``refused``, the verifier's "no object"."""
         v = self.verifier
         for j in np.argsort(-probs, kind="stable")[:RESCUE]:
+            if probs[j] < RESCUE_MIN:
+                break
             c, prop = candidates[j]
             kp = self.predict_batch([self.crop_at(d, k, c)], first=True)[0]
             centre = self.crop_at(d, k, kp.mean(0).astype(np.float64))[1]

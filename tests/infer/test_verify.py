@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from infer.detect import Detection, Target
-from infer.estimator import RESCUE, VERIFIER_RUN, PoseEstimator, find_verifier
+from infer.estimator import RESCUE, RESCUE_MIN, VERIFIER_RUN, PoseEstimator, find_verifier
 from infer.verify import Proposal, Verifier, distinct, proposals
 from synth.camera import Intrinsics
 from tests.infer.test_centre_detector import CUBE, REACH, SMALL, scene
@@ -246,18 +246,20 @@ def test_the_geometric_detector_runs_only_when_no_heatmap_peak_clears_the_verifi
 
 
 @pytest.mark.parametrize("peaks, probs, moves, found_x", [
-    # refused where proposed, the likeliest first re-centred by the pose network and vouched for there
-    ([0.0, 200.0], {0.0: 0.3, 200.0: 0.5, 30.0: 0.97, 230.0: 0.95}, {0.0: 30.0, 200.0: 230.0}, 230.0),
-    # only the RESCUE likeliest are tried: the fourth would clear the threshold once re-centred
-    ([0.0, 200.0, 400.0, 600.0], {0.0: 0.4, 200.0: 0.3, 400.0: 0.2, 600.0: 0.1, 630.0: 0.99}, {600.0: 630.0}, None),
+    # refused where proposed, the likeliest re-centred by the pose network and vouched for there
+    ([0.0, 200.0], {0.0: 0.3, 200.0: 0.5, 230.0: 0.95}, {200.0: 230.0}, 230.0),
+    # only the RESCUE likeliest is tried: the second would clear the threshold once re-centred
+    ([0.0, 200.0], {0.0: 0.5, 200.0: 0.3, 20.0: 0.2, 230.0: 0.99}, {0.0: 20.0, 200.0: 230.0}, None),
+    # a likeliest under RESCUE_MIN is not re-centred at all
+    ([0.0], {0.0: 0.001, 40.0: 0.99}, {0.0: 40.0}, None),
     # an empty scene: re-centred, still nothing
-    ([0.0, 200.0], {0.0: 0.1, 200.0: 0.05, 40.0: 0.2, 210.0: 0.3}, {0.0: 40.0, 200.0: 210.0}, None),
+    ([0.0, 200.0], {0.0: 0.1, 200.0: 0.05, 40.0: 0.2}, {0.0: 40.0}, None),
 ])
 def test_refused_candidates_are_judged_again_where_the_pose_network_recentres_them(peaks, probs, moves, found_x):
-    """The verifier is sharp to centring, so its RESCUE likeliest refused candidates are cropped again around the pose
-    network's estimate and judged once more: the first that clears the threshold is the detection, at the re-centred
-    cube and with its probability; otherwise the verifier's own "no object" stands (hand-computed cases)."""
-    assert RESCUE == 3
+    """The verifier is sharp to centring, so its likeliest refused candidate is cropped again around the pose network's
+    estimate and judged once more: if it clears the threshold it is the detection, at the re-centred cube and with its
+    probability; otherwise the verifier's own "no object" stands (hand-computed cases)."""
+    assert (RESCUE, RESCUE_MIN) == (1, 0.003)
     d, k = np.zeros((8, 8), np.float32), SMALL
     est = _Proposers(peaks, None, probs, moves)
     got = est.verified(d, k)
@@ -266,8 +268,8 @@ def test_refused_candidates_are_judged_again_where_the_pose_network_recentres_th
         assert "below the verifier's threshold" in got.reason
     else:
         assert got.center[0] == found_x and got.score == probs[found_x]
-    tried = sorted(peaks, key=lambda x: -probs[x])[:RESCUE]
-    assert est.verifier.judged[len(peaks):] == [moves.get(x, x) for x in tried][: len(est.verifier.judged) - len(peaks)]
+    top = max(peaks, key=lambda x: probs[x])
+    assert est.verifier.judged[len(peaks):] == ([moves.get(top, top)] if probs[top] >= RESCUE_MIN else [])
 
 
 def test_a_proposal_on_a_fish_mid_water_stays_a_candidate_where_refinement_finds_no_floor():
