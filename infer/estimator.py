@@ -33,9 +33,10 @@ from train.run import load_model
 # Full frames: after the first estimate, crop again around its keypoint centroid (training crops are
 # centred on the true one) and estimate again. The detected centre of a hand is pulled towards the
 # forearm (median 40 mm off): test_full mean, para, 100 frames, 0 -> 1 pass: hand 49.4 -> 21.8 mm,
-# fish 3.28 -> 3.24, mouse 10.69 -> 10.89. A seq run's passes before the last are its para alone
-# (ParaPass): A/B on test_full, single-frame pipeline FPS 1.12x (mouse) and 1.41x (hand); mean over
-# found frames on 400 more frames per object mouse 9.13 -> 9.17 mm, fish 4.38 -> 4.54 (+3.5%).
+# fish 3.28 -> 3.24, mouse 10.69 -> 10.89. For single frames a seq run's passes before the last are
+# its para alone (ParaPass): A/B on test_full, pipeline FPS 1.12x (mouse) and 1.41x (hand); mean over
+# found frames on 400 more frames per object mouse 9.13 -> 9.17 mm, fish 4.38 -> 4.54 (+3.5%). The
+# tracker keeps the whole network: with para first the fish's sequences went 1.47 -> 2.14 mm.
 RECENTRE = 1
 DETECTOR_RUN = "detector-fast"  # a learned centre detector's run folder, beside the pose run (runs/<object>/)
 VERIFIER_RUN = "verifier-fast"  # a detection verifier's run folder, beside the pose run
@@ -351,13 +352,16 @@ class PoseEstimator:
 
     def estimate_batch(self, depths: Sequence[np.ndarray], intrinsics: Sequence,
                        background: np.ndarray | Sequence[np.ndarray | None] | None = None,
-                       at: Sequence[np.ndarray | None] | None = None, learned: bool = True) -> list[Estimate]:
+                       at: Sequence[np.ndarray | None] | None = None, learned: bool = True,
+                       para_first: bool = True) -> list[Estimate]:
         """Many frames at once: detection per frame, one network pass for all found objects, then
         ``recentre`` passes, each cropping again around the last estimate's keypoint centroid, then
         a confidence per estimate. ``background``: one (H, W) for every frame, or one per frame;
         ``at``: per frame a centre (3,) mm to crop around instead of detecting, or None;
-        ``learned``: False for the geometric detector alone (:meth:`detect`). With a verifier the
-        confidence is its probability: the detection's own, or at the final crop's centre."""
+        ``learned``: False for the geometric detector alone (:meth:`detect`); ``para_first``: a seq
+        run's passes before the last are its para alone (:class:`ParaPass`; the tracker, whose speed
+        does not need it, keeps the whole network). With a verifier the confidence is its
+        probability: the detection's own, or at the final crop's centre."""
         n = len(depths)
         bgs = list(background) if isinstance(background, (list, tuple)) else [background] * n
         ats = [None] * n if at is None else list(at)
@@ -371,10 +375,10 @@ class PoseEstimator:
             return out
         frames = {i: prepared[i][3:] for i in found}
         crops = [prepared[i][:2] for i in found]
-        kps, first = self.predict_batch(crops, first=self.recentre > 0), None
+        kps, first = self.predict_batch(crops, first=para_first and self.recentre > 0), None
         for r in range(self.recentre):
             crops = [self.crop_at(*frames[i], kp.mean(0).astype(np.float64)) for i, kp in zip(found, kps, strict=True)]
-            kps, first = self.predict_batch(crops, first=r < self.recentre - 1), kps
+            kps, first = self.predict_batch(crops, first=para_first and r < self.recentre - 1), kps
         for j, i in enumerate(found):
             plane = prepared[i][2].plane
             if self.verifier is not None:  # how likely the cube holds the object: the detection's, or at the crop

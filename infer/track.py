@@ -237,10 +237,9 @@ class Tracker:
         cen = torch.from_numpy(np.concatenate([centers, np.tile([[0, 0, 1000.0]], (pad, 1))]).astype(np.float32))
         return img, cen
 
-    def network(self, images: np.ndarray, centers: np.ndarray, first: bool = False) -> np.ndarray:
-        """Crops (B, R, R) and centres (B, 3) mm -> keypoints (B, T, 3) mm (``first``: a pass that
-        only re-centres, :meth:`infer.estimator.PoseEstimator.predict_crops`)."""
-        return self.est.predict_crops(*self._padded(images, centers), first)[: len(images)]
+    def network(self, images: np.ndarray, centers: np.ndarray) -> np.ndarray:
+        """Crops (B, R, R) and centres (B, 3) mm -> keypoints (B, T, 3) mm."""
+        return self.est.predict_crops(*self._padded(images, centers))[: len(images)]
 
     def para_twists(self, images: np.ndarray) -> np.ndarray:
         """para's twists (B, T, 6) of crops (B, R, R): about the home frame's origin, translation in
@@ -409,7 +408,7 @@ class Tracker:
     def _detect_at(self, frames: np.ndarray, i: int, out: dict[str, np.ndarray]) -> np.ndarray:
         """The estimator's detection and estimate for frame ``i`` into ``out``; its keypoints'
         centroid (3,) mm, NaN when it found no object."""
-        r = self.est.estimate_batch([frames[i]], [self.k], background=self.bg)[0]
+        r = self.est.estimate_batch([frames[i]], [self.k], background=self.bg, para_first=False)[0]
         out["found"][i], out["source"][i] = r.found, DETECTED if r.found else NOT_FOUND
         out["confidence"][i] = r.confidence if r.found else 0.0
         out["keypoints_raw"][i] = r.keypoints if r.found else np.nan
@@ -518,7 +517,7 @@ class Tracker:
                 centers = np.stack([self.refine(frames[i], c) for i, c in zip(idx, centers, strict=True)])
                 images = np.stack([self.crop(frames[i], c) for i, c in zip(idx, centers, strict=True)])
             with self.timer("network"):
-                kps = self.network(images, centers, first=p < self.est.recentre)
+                kps = self.network(images, centers)
             if p < self.est.recentre:
                 centers = kps.mean(1)
         with self.timer("confidence"):
@@ -564,7 +563,8 @@ class Tracker:
             return
         # top views with a background: the geometric detector of what moved (fast), its estimate then checked
         # by the verifier when there is one (else by the foreground); else the estimator's own choice
-        res = self.est.estimate_batch([frames[i] for i in weak], [self.k] * len(weak), background=self.bg, learned=every)
+        res = self.est.estimate_batch([frames[i] for i in weak], [self.k] * len(weak), background=self.bg, learned=every,
+                                      para_first=False)
         ver = self.est.verifier
         for i, r in zip(weak, res, strict=True):
             if not r.found:
