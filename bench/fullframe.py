@@ -529,6 +529,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             res = json.loads((args.results / f"{obj}.json").read_text())
             run, kps = args.runs / obj / "seq-fast", res["seq"]["crop"]["keypoints"]
             res["seq"]["tracking"] = tracking(run, args.data / obj / "sequences", kps)
+            if "tracking_geometric" in res["seq"]:  # the same table's rows without the learned detection
+                res["seq"]["tracking_geometric"] = tracking(run, args.data / obj / "sequences", kps, repeat=0, detection="geometric")
             if (args.data / obj / "recording").is_dir():
                 res["seq"]["recording"] = tracking(run, args.data / obj / "recording", kps, repeat=1)
             res["tracking_measured"] = f"{started} at {sha[:10]}"
