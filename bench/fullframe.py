@@ -32,11 +32,9 @@ BEGIN, END = "<!-- fullframe:begin -->", "<!-- fullframe:end -->"
 FAST = ["seq.ablation=false"]  # the roll-in ablation belongs to the paper table, not here
 # full frames for the learned detector and its verifier: frames (train, val) and the synth seed
 DETECT_FRAMES = {"mouse": (2000, 300, 11), "fish": (1500, 200, 21), "hand": (1500, 200, 21)}
-# the hand's detector: 3000 more frames (detect_train2, seed + 20) and 10000 steps. On test_full, found 90.9 -> 95.5%
-# (0 of 12 empty frames reported either way); on 400 more frames 94.3 -> 95.4% with 0 -> 1 of 52 empty frames
-# reported. The mouse's (2000 more) and the fish's (1500 more) were no better: found within a frame either way
-# on test_full, the fish's mean 4.38 -> 4.82 mm on 400 more frames, the mouse 1 -> 2 empty frames reported.
-DETECTOR_MORE = {"hand": (3000, 10000)}  # (frames of detect_train2, steps)
+# Tried and not kept: each detector trained 10000 steps on more frames (detect_train2: mouse 2000, fish 1500, hand
+# 3000). The hand's found 90.9 -> 95.5% of test_full, but its recording's tracked frames 99.1 -> 97.8%; the mouse's and
+# the fish's were no better (within a frame on test_full; the fish's mean 4.38 -> 4.82 mm on 400 more frames).
 # the verifier's training: the mouse's wider and longer (on detect_val: 199 of 227 found against 194 with
 # 2000 steps at width 16, 0 of 73 reported in empty frames with either)
 VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
@@ -45,8 +43,7 @@ VERIFIER_RUNS = ("The fish's verifier was trained again at `b31910a` (a proposal
                  "is kept at its own centre; mined so, its detect_val found rate went from 107 to 116 of 150). The mouse's and "
                  "the hand's are those trained before it (the hand's front view never drops one); the mouse's trained again at "
                  "`b31910a` chose a threshold of 0.64 instead of 0.98 on detect_val and reported 1 of test_full's 14 empty frames, "
-                 "so the earlier one stays. The hand's was mined from the proposals of its earlier detector (6000 steps on "
-                 "`detect_train` alone).")
+                 "so the earlier one stays.")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
@@ -91,15 +88,8 @@ def detection_steps(obj: str, data: Path, runs: Path, workers: int, kinds: list[
                                             "--workers", str(workers), "--quiet", "--seed", str(seed + i), "full_frame=true",
                                             "frames.absent=0.2", "frames.partial=0.1", "shard_size=50", *kinds])
              for i, (split, n) in enumerate((("detect_train", n_train), ("detect_val", n_val)))]
-    more, det_steps = DETECTOR_MORE.get(obj, (0, 6000))
-    if more:
-        steps.append(Step(f"{obj}: synth detect_train2", ["-m", "synth", "--object", obj, "--split", "detect_train2", "--n", str(more),
-                                                          "--out", str(data / obj / "detect_train2"), "--workers", str(workers),
-                                                          "--quiet", "--seed", str(seed + 20), "full_frame=true", "frames.absent=0.2",
-                                                          "frames.partial=0.1", "shard_size=50", *kinds]))
-    train_splits = ["--train-split", "detect_train,detect_train2"] if more else []
     steps.append(Step(f"{obj}: train detector", ["-m", "train.detector", "--object", obj, "--data", str(data), "--runs", str(runs),
-                                                 "--steps", str(det_steps), *train_splits, "--quiet"]))
+                                                 "--steps", "6000", "--quiet"]))
     steps.append(Step(f"{obj}: train verifier", ["-m", "train.verifier", "--run", str(runs / obj / "para-fast"), "--detector",
                                                  str(runs / obj / "detector-fast"), "--data", str(data), "--quiet",
                                                  *VERIFIER_ARGS.get(obj, ["--steps", "2000"])]))
@@ -424,12 +414,12 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "fast preset without the roll-in ablation (mouse: para 6000 steps, seq 1000 per stage; fish and hand, to fit the session's "
              "CPU time: `--para-steps 3000 --seq-steps 500`). Detection: *geometric* is `infer.detect` alone; *proposals + verifier* "
              "is `infer.verify`: the learned centre detector (`train.detector`, 6000 steps on the `detect_train` full frames, 20% "
-             "without the object; the hand's 10000 steps on 3000 more, `detect_train2`) proposes its 5 strongest peaks, judged "
-             "strongest first by the verifier (`train.verifier`, "
+             "without the object) proposes its 5 strongest peaks, judged strongest first by the verifier (`train.verifier`, "
              "2000 steps on proposals mined from the same frames, the mouse's 5000 at width 24; thresholds chosen on `detect_val`); "
              "only when it vouches for none does the geometric blob join them, and it picks one; when it vouches for none of them, "
              "its likeliest is cropped again around the pose network's estimate there and judged once more, or it says absent "
-             "(`PoseEstimator.rescued`). A seq run's re-centring pass (and that estimate) is its para alone. "
+             "(`PoseEstimator.rescued`). On single frames a seq run's first pass (and the rescue's estimate) is its para "
+             "alone; the tracker runs the whole network. "
              f"The networks run through ONNX Runtime (`infer.runtime`). {VERIFIER_RUNS} "
              "Errors over the report's keypoint set (NYU-14 for the hand). A mean over found frames always stands beside the found "
              "rate; pipeline FPS is the whole of `PoseEstimator.estimate` at batch 1 (detection, crops, network, re-centring, "

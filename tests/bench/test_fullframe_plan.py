@@ -22,13 +22,6 @@ def test_detection_steps_follow_para_and_hold_out_the_mazes() -> None:
     assert verifier[verifier.index("--detector") + 1] == str(Path("r") / "mouse" / "detector-fast")
     fish = [s for s in plan("fish", "small", Path("d"), Path("r"), 2, 500) if "detect" in s.name or "verifier" in s.name]
     assert len(fish) == 4 and not any(a.startswith("arena.kinds=") for s in fish for a in s.argv)
-    hand = plan("hand", "small", Path("d"), Path("r"), 2, 500)  # its detector: 3000 more frames, another seed
-    names = [s.name for s in hand]
-    more, det = hand[names.index("hand: synth detect_train2")].argv, hand[names.index("hand: train detector")].argv
-    first = hand[names.index("hand: synth detect_train")].argv
-    assert names.index("hand: synth detect_train2") < names.index("hand: train detector")
-    assert more[more.index("--n") + 1] == "3000" and more[more.index("--seed") + 1] != first[first.index("--seed") + 1]
-    assert det[det.index("--train-split") + 1] == "detect_train,detect_train2" and det[det.index("--steps") + 1] == "10000"
 
 
 def test_each_object_gets_one_continuous_recording_in_a_single_shard() -> None:
