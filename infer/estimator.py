@@ -188,8 +188,8 @@ class PoseEstimator:
         self.target = Target.of(skel, cube_mm, cfg.gate_mm)
         self.centre = None if detector is None else CentreDetector.load(detector, self.target, backend)
         self.verifier = None if verifier is None else Verifier.load(verifier, self.target, backend)
-        self.net = Compiled(self.model, backend, f"{run}: pose network", onnx_cache(run))
         cache = onnx_cache(run)
+        self.net = Compiled(self.model, backend, f"{run}: pose network", cache)
         self.first_net = self.net if not isinstance(self.model, Seq) else Compiled(  # the passes that only re-centre
             ParaPass(self.model), backend, f"{run}: its para pass", None if cache is None else cache / "para-pass")
         self._background: tuple[weakref.ref, Intrinsics, Grid, Plane | None] | None = None
@@ -249,7 +249,7 @@ class PoseEstimator:
         threshold); only when none does, the geometric detector too and the verifier's choice among
         them all: the geometric blob either joins a peak (both agree: the lower threshold) or stands
         as one more candidate; when it vouches for none of them, :meth:`rescued` re-centres the likeliest
-        few on the pose network's estimate. Peaks are refined and judged one at a time, so a frame whose strongest
+        on the pose network's estimate. Peaks are refined and judged one at a time, so a frame whose strongest
         peak is the object costs one refinement and one verifier call, not one per peak plus the
         geometric detector (several times the heatmap's cost)."""
         v = self.verifier
@@ -283,7 +283,7 @@ class PoseEstimator:
             kp = self.predict_batch([self.crop_at(d, k, c)], first=True)[0]
             centre = self.crop_at(d, k, kp.mean(0).astype(np.float64))[1]
             p = float(v.probabilities(d, k, [centre])[0])
-            if p >= (v.cfg.threshold_agreed if prop.agreed else v.cfg.threshold):
+            if p >= v.threshold_for(prop):
                 return Detection(centre, plane=prop.plane, score=p)
         return refused
 
@@ -359,8 +359,8 @@ class PoseEstimator:
         a confidence per estimate. ``background``: one (H, W) for every frame, or one per frame;
         ``at``: per frame a centre (3,) mm to crop around instead of detecting, or None;
         ``learned``: False for the geometric detector alone (:meth:`detect`); ``para_first``: a seq
-        run's passes before the last are its para alone (:class:`ParaPass`; the tracker, whose speed
-        does not need it, keeps the whole network). With a verifier the confidence is its
+        run's passes before the last are its para alone (:class:`ParaPass`; the tracker's estimates,
+        whose speed does not need it, keep the whole network). With a verifier the confidence is its
         probability: the detection's own, or at the final crop's centre."""
         n = len(depths)
         bgs = list(background) if isinstance(background, (list, tuple)) else [background] * n

@@ -98,6 +98,10 @@ class Verifier:
         x = torch.from_numpy(np.stack([verifier_input(d, k, c, self.cfg) for d, c in zip(frames, centres, strict=True)]))
         return torch.sigmoid(self.net(x)).double().numpy()
 
+    def threshold_for(self, prop: Proposal) -> float:
+        """The probability a candidate must reach to be the object: lower where both detectors proposed it."""
+        return self.cfg.threshold_agreed if prop.agreed else self.cfg.threshold
+
     def choose(self, depth_mm: np.ndarray, k: Intrinsics, refined: list[tuple[np.ndarray, Proposal]],
                probs: np.ndarray | None = None) -> Detection:
         """The likeliest refined proposal as the detection, or not found with the reason; ``probs``:
@@ -107,7 +111,7 @@ class Verifier:
         p = self.probabilities(depth_mm, k, [c for c, _ in refined]) if probs is None else probs
         best = int(np.argmax(p))
         c, prop = refined[best]
-        thr = self.cfg.threshold_agreed if prop.agreed else self.cfg.threshold
+        thr = self.threshold_for(prop)
         if p[best] < thr:
             return Detection(None, f"{len(refined)} candidates, the likeliest ({prop.source}) {p[best]:.2f} below the "
                                    f"verifier's threshold {thr:.2f}: no object", score=float(p[best]))
