@@ -1,5 +1,6 @@
 """python -m infer eval --object mouse [--preset fast] | predict FRAME --run RUN [--fx --fy --cx --cy] | export RUN --onnx OUT
-| track RECORDING [RECORDING ...] --run RUN [--camera NAME | --intrinsics fx,fy,cx,cy] [--out DIR] [--jobs N]"""
+| track RECORDING [RECORDING ...] --run RUN [--camera NAME | --intrinsics fx,fy,cx,cy] [--out DIR] [--jobs N]
+| recentre --run RUN --split FOLDER"""
 
 from __future__ import annotations
 
@@ -53,6 +54,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     x.add_argument("--runs", type=Path, default=Path("runs"))
     x.add_argument("--onnx", type=Path, help="output file (default reports/<name>/<method>.onnx)")
     _track_parser(sub)
+    r = sub.add_parser("recentre", help="choose where the re-centring pass crops on full frames (saved in the run folder)")
+    r.add_argument("--run", type=Path, required=True, help="a pose run (its detector and verifier beside it are used)")
+    r.add_argument("--split", type=Path, required=True, help="full frames it was not trained on, e.g. data/mouse/detect_val")
     args = ap.parse_args(argv)
     try:
         if args.cmd == "eval":
@@ -69,6 +73,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _predict(args)
         elif args.cmd == "track":
             return _track(args)
+        elif args.cmd == "recentre":
+            return _recentre(args)
         else:
             from infer.export import export_onnx
 
@@ -76,6 +82,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, FileNotFoundError, RuntimeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
+    return 0
+
+
+def _recentre(args: argparse.Namespace) -> int:
+    """``infer recentre``: every candidate rule's mean on the split, and the one chosen."""
+    from infer import metrics, recentring
+    from infer.estimator import PoseEstimator
+
+    est = PoseEstimator.load(args.run)
+    got = recentring.calibrate(est, args.split, metrics.table_keypoints(est.skel)[1])
+    for c in got["candidates"]:
+        rule = recentring.Recentring(c["iters"], c["pull"])
+        print(f"{rule.label:22s} mean {c['mean_mm']:7.2f} mm  median {c['median_mm']:7.2f} mm")
+    chosen = recentring.Recentring(**got["chosen"])
+    print(f"{args.run}: re-centring {chosen.label}, on {got['frames']} frames of {args.split} -> {args.run / recentring.FILE}")
     return 0
 
 

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from infer import recentring
 from infer.centre_detector import CentreDetector
 from infer.confidence import confidence
 from infer.detect import Detection, Grid, Plane, Target, cross_rows, detect, floor_plane, make_grid
@@ -31,12 +32,13 @@ from train.preprocess import denormalize_joints, object_crop, refine_center
 from train.run import load_model
 
 # Full frames: after the first estimate, crop again around its keypoint centroid (training crops are
-# centred on the true one) and estimate again. The detected centre of a hand is pulled towards the
-# forearm (median 40 mm off): test_full mean, para, 100 frames, 0 -> 1 pass: hand 49.4 -> 21.8 mm,
-# fish 3.28 -> 3.24, mouse 10.69 -> 10.89. For single frames a seq run's passes before the last are
-# its para alone (ParaPass): A/B on test_full, pipeline FPS 1.12x (mouse) and 1.41x (hand); mean over
-# found frames on 400 more frames per object mouse 9.13 -> 9.17 mm, fish 4.38 -> 4.54 (+3.5%). The
-# tracker keeps the whole network: with para first the fish's sequences went 1.47 -> 2.14 mm.
+# centred on the true one; exactly where: the run's rule, infer.recentring) and estimate again. The
+# detected centre of a hand is pulled towards the forearm (median 40 mm off): test_full mean, para,
+# 100 frames, 0 -> 1 pass: hand 49.4 -> 21.8 mm, fish 3.28 -> 3.24, mouse 10.69 -> 10.89. For single
+# frames a seq run's passes before the last are its para alone (ParaPass): A/B on test_full, pipeline
+# FPS 1.12x (mouse) and 1.41x (hand); mean over found frames on 400 more frames per object mouse
+# 9.13 -> 9.17 mm, fish 4.38 -> 4.54 (+3.5%). The tracker keeps the whole network: with para first
+# the fish's sequences went 1.47 -> 2.14 mm.
 RECENTRE = 1
 DETECTOR_RUN = "detector-fast"  # a learned centre detector's run folder, beside the pose run (runs/<object>/)
 VERIFIER_RUN = "verifier-fast"  # a detection verifier's run folder, beside the pose run
@@ -185,6 +187,7 @@ class PoseEstimator:
                  detector: Path | None = None, verifier: Path | None = None, backend: str = "onnxruntime"):
         self.run, self.cfg, self.skel, self.model, self.cube_mm = run, cfg, skel, model.eval(), cube_mm
         self.floor, self.recentre = floor_of(cfg), recentre
+        self.recentring = recentring.read(run)  # where the re-centring passes crop (infer.recentring)
         self.target = Target.of(skel, cube_mm, cfg.gate_mm)
         self.centre = None if detector is None else CentreDetector.load(detector, self.target, backend)
         self.verifier = None if verifier is None else Verifier.load(verifier, self.target, backend)
@@ -337,6 +340,16 @@ class PoseEstimator:
             return Estimate(None, reason=det.reason)
         return (*self.crop_at(d, k, det.center, det.plane, iters=1), det, d, k)
 
+    def recrop(self, d: np.ndarray, k: Intrinsics, keypoints: np.ndarray,
+               rule: recentring.Recentring | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(network input, centre) of a re-centring pass around an estimate's keypoints (T, 3) mm, by
+        the run's :class:`infer.recentring.Recentring` (or ``rule``)."""
+        rule = rule or self.recentring
+        c = keypoints.mean(0).astype(np.float64)
+        refined = self.refine(d, k, c, rule.iters) if rule.pull > 0 and rule.iters > 0 else None
+        centre = rule.centre(c, refined)
+        return object_crop(d, k, centre, self.cube_mm, self.cfg.model_px, self.floor, fit=training_plane), centre
+
     def crop_around(self, depth: np.ndarray, intrinsics, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(network input, centre) of the cube around an estimate's keypoint centroid, refined as
         training's crops are around the true centroid."""
@@ -355,7 +368,7 @@ class PoseEstimator:
                        at: Sequence[np.ndarray | None] | None = None, learned: bool = True,
                        para_first: bool = True) -> list[Estimate]:
         """Many frames at once: detection per frame, one network pass for all found objects, then
-        ``recentre`` passes, each cropping again around the last estimate's keypoint centroid, then
+        ``recentre`` passes, each cropping again around the last estimate (:meth:`recrop`), then
         a confidence per estimate. ``background``: one (H, W) for every frame, or one per frame;
         ``at``: per frame a centre (3,) mm to crop around instead of detecting, or None;
         ``learned``: False for the geometric detector alone (:meth:`detect`); ``para_first``: a seq
@@ -377,7 +390,7 @@ class PoseEstimator:
         crops = [prepared[i][:2] for i in found]
         kps, first = self.predict_batch(crops, first=para_first and self.recentre > 0), None
         for r in range(self.recentre):
-            crops = [self.crop_at(*frames[i], kp.mean(0).astype(np.float64)) for i, kp in zip(found, kps, strict=True)]
+            crops = [self.recrop(*frames[i], kp) for i, kp in zip(found, kps, strict=True)]
             kps, first = self.predict_batch(crops, first=para_first and r < self.recentre - 1), kps
         for j, i in enumerate(found):
             plane = prepared[i][2].plane

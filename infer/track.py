@@ -40,6 +40,7 @@ import torch
 from infer.estimator import PoseEstimator, check_depth, training_plane
 from infer.foreground import Foreground, back_project, build_background
 from infer.readers import Recording
+from infer.recentring import Recentring
 from infer.session import SessionMeta, SessionWriter
 from synth.camera import Intrinsics, project
 from train.data import floor_of
@@ -210,6 +211,10 @@ class Tracker:
                 return c
             c = pts.mean(0, dtype=np.float64)
         return c
+
+    def recentred(self, depth: np.ndarray, c: np.ndarray, rule: Recentring) -> np.ndarray:
+        """The re-centring pass's centre around an estimate's centroid ``c`` by ``rule``."""
+        return rule.centre(c, self.refine(depth, c, rule.iters) if rule.pull > 0 and rule.iters > 0 else None)
 
     def crop(self, depth: np.ndarray, c: np.ndarray) -> np.ndarray:
         """The network input (R, R) at centre ``c``, as training's (walls above the floor band
@@ -511,10 +516,11 @@ class Tracker:
                   vouch_all: bool = False) -> None:
         """Crop, network and re-centring passes for frames ``idx`` (m,) from centres (m, 3);
         ``vouch_all``: the verifier checks every estimate, not only those the foreground says little of."""
-        centers = guesses
+        centers, rule = guesses, self.est.recentring
         for p in range(1 + self.est.recentre):
-            with self.timer("crop"):
-                centers = np.stack([self.refine(frames[i], c) for i, c in zip(idx, centers, strict=True)])
+            with self.timer("crop"):  # the first crop as training's; re-centring by the run's rule (infer.recentring)
+                centers = np.stack([self.refine(frames[i], c) if p == 0 else self.recentred(frames[i], c, rule)
+                                    for i, c in zip(idx, centers, strict=True)])
                 images = np.stack([self.crop(frames[i], c) for i, c in zip(idx, centers, strict=True)])
             with self.timer("network"):
                 kps = self.network(images, centers)

@@ -212,3 +212,44 @@ def test_frame_sizes_are_the_frames_own_without_reading_them(tiny_data: Path) ->
     split = Split(tiny_data / "mouse" / "test_full")
     idx = list(range(len(split)))
     assert frame_sizes(split, idx) == [(split[i]["full"].shape[1], split[i]["full"].shape[0]) for i in idx]
+
+
+def test_recrop_by_training_s_rule_is_the_training_centred_crop(runs: Path, tiny_data: Path) -> None:
+    """A run without a chosen rule re-centres exactly as before: the crop and centre of
+    :meth:`PoseEstimator.crop_at` (training's centring) around the estimate's centroid."""
+    from infer.recentring import TRAINING
+
+    est = PoseEstimator.load(runs / "mouse" / "para-tiny")
+    assert est.recentring == TRAINING
+    split = Split(tiny_data / "mouse" / "test_full")
+    for i in range(3):
+        s = split[i]
+        kp = s["keypoints"].astype(np.float64) + np.array([12.0, -8.0, 5.0])  # an estimate a little off
+        img, c = est.recrop(s["full"].astype(np.float32), _camera(split, i), kp)
+        want_img, want_c = est.crop_at(s["full"].astype(np.float32), _camera(split, i), kp.mean(0))
+        assert np.array_equal(c, want_c) and np.array_equal(img, want_img)
+
+
+def test_the_chosen_re_centring_is_the_one_whose_whole_pipeline_error_is_lowest(runs: Path, tiny_data: Path, tmp_path: Path) -> None:
+    """calibrate's per-rule means are the estimator's own full-frame errors with that rule set (the
+    oracle: PoseEstimator.estimate on each frame), the lowest is chosen, and a reload uses it."""
+    import shutil
+
+    from infer import recentring
+
+    run = tmp_path / "para-tiny"
+    shutil.copytree(runs / "mouse" / "para-tiny", run)  # calibrate writes into the run folder
+    folder = tiny_data / "mouse" / "test_full"
+    est = PoseEstimator.load(run)
+    kps = list(range(est.skel.num_keypoints))
+    got = recentring.calibrate(est, folder, kps)
+    split = Split(folder)
+    assert got["frames"] == len(split)  # every tiny full frame holds the mouse and is found
+    for c in got["candidates"]:
+        est.recentring = recentring.Recentring(c["iters"], c["pull"])
+        errs = [np.linalg.norm(est.estimate(split[i]["full"], _camera(split, i)).keypoints - split[i]["keypoints"], axis=-1).mean()
+                for i in range(len(split))]
+        assert c["mean_mm"] == pytest.approx(np.mean(errs), abs=1e-3)
+    means = [c["mean_mm"] for c in got["candidates"]]
+    assert got["chosen"] == {k: got["candidates"][int(np.argmin(means))][k] for k in ("iters", "pull")}
+    assert PoseEstimator.load(run).recentring == recentring.Recentring(**got["chosen"])
