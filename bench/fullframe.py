@@ -282,6 +282,8 @@ def study_speed(run: Path, path: Path, k: Any, tmp: Path, copies: int = 8, jobs:
 
 def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
     """Every figure of one object (runs trained by :func:`plan`)."""
+    from infer import recentring
+
     root = data / obj
     res: dict[str, Any] = {"object": obj}
     for method in ("para", "seq"):
@@ -300,8 +302,20 @@ def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
                 entry["tracking_geometric"] = tracking(run, root / "sequences", crop["keypoints"], repeat=0, detection="geometric")
             if (root / "recording").is_dir():
                 entry["recording"] = tracking(run, root / "recording", crop["keypoints"], repeat=1)
+        entry["recentring"] = recentring.read(run).label  # the rule its re-centring passes used (infer.recentring)
         res[method] = entry
     return res
+
+
+def recentring_sentence(all_res: dict[str, dict[str, Any]]) -> str:
+    """Which re-centring rule each object's runs used, as RESULTS.md says it."""
+    rules = {obj: {m: r[m].get("recentring") for m in ("para", "seq") if m in r} for obj, r in all_res.items()}
+    if not any(v for r in rules.values() for v in r.values()):
+        return ""
+    each = "; ".join(f"{obj} " + (next(iter(r.values())) if len(set(r.values())) == 1 else ", ".join(f"{m} {v}" for m, v in r.items()))
+                     for obj, r in rules.items())
+    return ("The re-centring pass crops by each pose run's rule, chosen on `detect_val` (`infer recentre`, `infer.recentring`; "
+            f"training's is 2 steps, pull 1): {each}. ")
 
 
 def _f(x: float | None, nd: int = 2) -> str:
@@ -423,7 +437,7 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "its likeliest is cropped again around the pose network's estimate there and judged once more, or it says absent "
              "(`PoseEstimator.rescued`). On single frames a seq run's first pass (and the rescue's estimate) is its para "
              "alone; the tracker runs the whole network. "
-             f"The networks run through ONNX Runtime (`infer.runtime`). {VERIFIER_RUNS} "
+             f"{recentring_sentence(all_res)}The networks run through ONNX Runtime (`infer.runtime`). {VERIFIER_RUNS} "
              "Errors over the report's keypoint set (NYU-14 for the hand). A mean over found frames always stands beside the found "
              "rate; pipeline FPS is the whole of `PoseEstimator.estimate` at batch 1 (detection, crops, network, re-centring, "
              "confidence).", *([""] + [" ".join(again)] if again else []), "",
