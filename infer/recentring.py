@@ -13,7 +13,10 @@ the mouse 9.19 / 12.88 / 7.75 with training's rule, 7.77 / 9.92 / 6.60 with 1 st
 fish 4.17 / 4.31 / 4.23, and 3.07 / 2.90 / 3.07 at the centroid itself (pull 0); the hand's best is
 training's rule (24.74 / 28.35 / 26.50). So no one rule fits every object: :func:`calibrate` picks
 the lowest mean on a validation split and saves it in the run folder (:data:`FILE`), which
-:class:`infer.estimator.PoseEstimator` then uses; without the file, training's rule.
+:class:`infer.estimator.PoseEstimator` then uses; without the file, training's rule. A second
+re-centring pass by the chosen rule lowered detect_val's means (mouse 7.77 -> 6.78, fish 3.07 -> 2.90,
+hand 24.74 -> 24.30) but raised test_full's (mouse 10.50 -> 11.12, fish 3.79 -> 3.98) at 0.7-0.97x
+the frame rate, so one pass stays (:data:`infer.estimator.RECENTRE`).
 """
 
 from __future__ import annotations
