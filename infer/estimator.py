@@ -346,7 +346,7 @@ class PoseEstimator:
         the run's :class:`infer.recentring.Recentring` (or ``rule``)."""
         rule = rule or self.recentring
         c = keypoints.mean(0).astype(np.float64)
-        refined = self.refine(d, k, c, rule.iters) if rule.pull > 0 and rule.iters > 0 else None
+        refined = self.refine(d, k, c, rule.iters) if rule.refines else None
         centre = rule.centre(c, refined)
         return object_crop(d, k, centre, self.cube_mm, self.cfg.model_px, self.floor, fit=training_plane), centre
 

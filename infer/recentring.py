@@ -48,8 +48,13 @@ class Recentring:
     pull: Fraction = 1.0
 
     @property
+    def refines(self) -> bool:
+        """Whether the rule needs the centre of mass at all (else: the centroid itself)."""
+        return self.pull > 0 and self.iters > 0
+
+    @property
     def label(self) -> str:
-        return "centroid" if self.pull == 0 or self.iters == 0 else f"{self.iters} step{'s' * (self.iters > 1)}, pull {self.pull:g}"
+        return f"{self.iters} step{'s' * (self.iters > 1)}, pull {self.pull:g}" if self.refines else "centroid"
 
     def centre(self, centroid: np.ndarray, refined: np.ndarray | None) -> np.ndarray:
         """The crop centre (3,) mm from the estimate's ``centroid`` and its refined centre (None: no

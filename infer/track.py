@@ -214,7 +214,7 @@ class Tracker:
 
     def recentred(self, depth: np.ndarray, c: np.ndarray, rule: Recentring) -> np.ndarray:
         """The re-centring pass's centre around an estimate's centroid ``c`` by ``rule``."""
-        return rule.centre(c, self.refine(depth, c, rule.iters) if rule.pull > 0 and rule.iters > 0 else None)
+        return rule.centre(c, self.refine(depth, c, rule.iters) if rule.refines else None)
 
     def crop(self, depth: np.ndarray, c: np.ndarray) -> np.ndarray:
         """The network input (R, R) at centre ``c``, as training's (walls above the floor band
