@@ -58,12 +58,18 @@ def _ball_points(depth_mm: np.ndarray, k: Intrinsics, center_mm: np.ndarray, cub
     ball = _ball_bounds(k, center_mm, cube_mm / 3)
     if ball is not None:
         u0, u1, v0, v1 = max(u0, ball[0]), min(u1, ball[1]), max(v0, ball[2]), min(v1, ball[3])
-    win = depth_mm[v0:max(v1, v0), u0:max(u1, u0)].astype(np.float64)
-    r = cube_mm / 3
-    v, u = np.nonzero((win > 0) & (np.abs(win - center_mm[2]) < r))  # the ball's depth range, within the cube's
+    win = depth_mm[v0:max(v1, v0), u0:max(u1, u0)]
+    r, cz = cube_mm / 3, float(center_mm[2])
+    # the ball's depth range, within the cube's: a pass in the frame's own dtype with a margin picks the
+    # candidates, float64 decides on them alone (the same points as float64 throughout); flat indices
+    # split by divmod are the same (v, u) as np.nonzero's, in less than half its time
+    near = (win > np.float32(max(cz - r - 1e-3, 0.0))) & (win < np.float32(cz + r + 1e-3))
+    v, u = np.divmod(np.flatnonzero(near), near.shape[1])
+    z = win[near].astype(np.float64)
+    keep = (z > 0) & (np.abs(z - cz) < r)
+    v, u, z = v[keep], u[keep], z[keep]
     if len(v) < 10:
         return np.zeros((0, 3))
-    z = win[v, u]
     x, y = (u + u0 - k.cx) * z / k.fx, (v + v0 - k.cy) * z / k.fy
     ball = (x - center_mm[0]) ** 2 + (y - center_mm[1]) ** 2 + (z - center_mm[2]) ** 2 < r * r
     return np.stack([x[ball], y[ball], z[ball]], 1)

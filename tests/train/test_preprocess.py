@@ -44,8 +44,9 @@ def test_walls_above_the_band_become_background_and_the_animal_stays() -> None:
 
 def test_ball_points_read_only_the_balls_pixels_and_find_all_of_them() -> None:
     """The cube's points within cube/3 of its centre, from the part of the window the ball projects
-    to: the same points in the same order as from the whole window (the oracle below), for centres
-    near the image edge, off axis and near the camera (fish: fx 2400 at 280 mm)."""
+    to: the same points in the same order as from the whole window in float64 (the oracle below), for
+    centres near the image edge, off axis and near the camera (fish: fx 2400 at 280 mm), on float32
+    and uint16 frames."""
     from synth.camera import cube_box
     from train.preprocess import _ball_points
 
@@ -69,8 +70,9 @@ def test_ball_points_read_only_the_balls_pixels_and_find_all_of_them() -> None:
             uv = rng.uniform([-0.05 * k.width, -0.05 * k.height], [1.05 * k.width, 1.05 * k.height])
             z = z0 + rng.uniform(-cube / 3, cube / 3)
             c = np.array([(uv[0] - k.cx) * z / k.fx, (uv[1] - k.cy) * z / k.fy, z])
-            want, got = whole_window(depth, k, c, cube), _ball_points(depth, k, c, cube)
-            assert got.shape == want.shape and np.array_equal(got, want)
+            for frame in (depth, np.round(depth).astype(np.uint16)):  # full frames (float32 mm) and stored crops (uint16)
+                want, got = whole_window(frame, k, c, cube), _ball_points(frame, k, c, cube)
+                assert got.shape == want.shape and np.array_equal(got, want)
             checked += len(want) > 0
     assert checked >= 30  # most centres have points (the rest are off the image)
 
