@@ -314,8 +314,10 @@ def recentring_sentence(all_res: dict[str, dict[str, Any]]) -> str:
         return ""
     each = "; ".join(f"{obj} " + (next(iter(r.values())) if len(set(r.values())) == 1 else ", ".join(f"{m} {v}" for m, v in r.items()))
                      for obj, r in rules.items())
+    from infer.recentring import TRAINING
+
     return ("The re-centring pass crops by each pose run's rule, chosen on `detect_val` (`infer recentre`, `infer.recentring`; "
-            f"training's is 2 steps, pull 1): {each}. ")
+            f"training's is {TRAINING.label}): {each}. ")
 
 
 def _f(x: float | None, nd: int = 2) -> str:

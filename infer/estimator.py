@@ -284,7 +284,7 @@ class PoseEstimator:
                 break
             c, prop = candidates[j]
             kp = self.predict_batch([self.crop_at(d, k, c)], first=True)[0]
-            centre = self.crop_at(d, k, kp.mean(0).astype(np.float64))[1]
+            centre = self.centred(d, k, kp.mean(0).astype(np.float64))  # where crop_at would crop, without the crop
             p = float(v.probabilities(d, k, [centre])[0])
             if p >= v.threshold_for(prop):
                 return Detection(centre, plane=prop.plane, score=p)
@@ -314,13 +314,23 @@ class PoseEstimator:
             out.append((np.asarray(p.center, np.float64) if c is None else c, p))
         return distinct(out, DISTINCT * self.cube_mm)
 
+    def centred(self, d: np.ndarray, k: Intrinsics, guess: np.ndarray, iters: int = 2) -> np.ndarray:
+        """``guess`` (3,) mm refined as training's crops are (:meth:`refine`), or itself where the
+        cube holds no object points."""
+        refined = self.refine(d, k, guess, iters)
+        return np.asarray(guess, np.float64) if refined is None else refined
+
+    def crop(self, d: np.ndarray, k: Intrinsics, centre: np.ndarray, plane: Plane | None = None) -> np.ndarray:
+        """The network input of the cube at exactly ``centre`` (3,) mm (``plane``: the floor, fitted
+        around the centre when None)."""
+        return object_crop(d, k, centre, self.cube_mm, self.cfg.model_px, self.floor, fit=training_plane, plane=plane)
+
     def crop_at(self, d: np.ndarray, k: Intrinsics, guess: np.ndarray, plane: Plane | None = None,
                 iters: int = 2) -> tuple[np.ndarray, np.ndarray]:
         """(network input, centre) of the cube at ``guess`` (3,) mm refined as training's crops are
         (the same pixels); ``plane`` and fewer ``iters``: a faster first pass, the floor fitted once."""
-        refined = self.refine(d, k, guess, iters)
-        c = guess if refined is None else refined
-        return object_crop(d, k, c, self.cube_mm, self.cfg.model_px, self.floor, fit=training_plane, plane=plane), c
+        c = self.centred(d, k, guess, iters)
+        return self.crop(d, k, c, plane), c
 
     def prepare(self, depth: np.ndarray, intrinsics, background: np.ndarray | None = None,
                 at: np.ndarray | None = None,
@@ -346,9 +356,8 @@ class PoseEstimator:
         the run's :class:`infer.recentring.Recentring` (or ``rule``)."""
         rule = rule or self.recentring
         c = keypoints.mean(0).astype(np.float64)
-        refined = self.refine(d, k, c, rule.iters) if rule.refines else None
-        centre = rule.centre(c, refined)
-        return object_crop(d, k, centre, self.cube_mm, self.cfg.model_px, self.floor, fit=training_plane), centre
+        centre = rule.centre(c, self.refine(d, k, c, rule.iters) if rule.refines else None)
+        return self.crop(d, k, centre), centre
 
     def crop_around(self, depth: np.ndarray, intrinsics, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(network input, centre) of the cube around an estimate's keypoint centroid, refined as

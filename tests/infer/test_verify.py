@@ -210,7 +210,10 @@ class _Proposers:
         return np.asarray(c, np.float64)
 
     def crop_at(self, d, k, c) -> tuple[None, np.ndarray]:
-        return None, np.asarray(c, np.float64)
+        return None, self.centred(d, k, c)
+
+    def centred(self, d, k, c) -> np.ndarray:
+        return np.asarray(c, np.float64)
 
     def predict_batch(self, crops, first: bool = False) -> np.ndarray:
         assert first  # a pass that only re-centres: a seq run's para alone
