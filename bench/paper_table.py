@@ -19,6 +19,7 @@ import dataclasses
 import json
 import os
 import platform
+import re
 import subprocess
 import sys
 import time
@@ -318,16 +319,35 @@ def twists_section(all_res: dict[str, dict[str, Any]]) -> list[str]:
     return lines + [""]
 
 
-def rollin_ablation(obj: str, runs: Path, preset: str) -> dict[int, dict[str, float]]:
-    """Per seed with a seq run: para's validation error and each roll-in's, from seq's metrics.json."""
-    out = {}
-    for seed, folder in seed_folders(runs):
-        path = folder / obj / f"seq-{preset}" / "metrics.json"
+def logged_metrics(step: Step | None) -> dict[str, Any] | None:
+    """The metrics a train step printed last (``<run folder>: {json}``), as steps.json keeps them."""
+    for line in reversed(step.log if step is not None else []):
+        head, sep, tail = line.partition(": {")
+        if sep:
+            try:
+                return json.loads("{" + tail)
+            except json.JSONDecodeError:
+                continue
+    return None
+
+
+def rollin_ablation(obj: str, runs: Path, preset: str, done: dict[str, Step] | None = None) -> dict[int, dict[str, float]]:
+    """Per seed with a seq run: para's validation error and each roll-in's, from seq's metrics.json; where the
+    run is not on this machine, from what its para and seq steps printed (steps.json)."""
+    out, done = {}, done or {}
+    logged = {int(m.group(1)) for n in done if (m := re.search(r"\(seed (\d+)\)$", n))}
+    for seed in sorted({s for s, _ in seed_folders(runs)} | logged):
+        path = seed_dirs(seed, runs, Path())[0] / obj / f"seq-{preset}" / "metrics.json"
+        tag = "" if seed == 0 else f" (seed {seed})"
         if path.is_file():
             m = json.loads(path.read_text())
-            vals = m.get("rollin_ablation", {}).get("val_mean_mm", {})
-            if vals:
-                out[seed] = {"para": m["para_val_mean_mm"], **vals}
+            para, vals = m["para_val_mean_mm"], m.get("rollin_ablation", {}).get("val_mean_mm", {})
+        else:
+            seq, para_m = logged_metrics(done.get(f"{obj}: train seq{tag}")), logged_metrics(done.get(f"{obj}: train para{tag}"))
+            vals = (seq or {}).get("rollin_ablation", {}).get("val_mean_mm", {})
+            para = (para_m or {}).get("val_mean_mm")
+        if vals and para is not None:
+            out[seed] = {"para": para, **vals}
     return out
 
 
@@ -345,7 +365,7 @@ def write_results(path: Path, args: argparse.Namespace, steps: list[Step], all_r
     sections, checks = [], []
     for obj, res in all_res.items():
         in_view = all_in_view(res, Path(args.data or f"data-{args.size}") / obj / "test")
-        s, c = object_section(obj, res, rollin_ablation(obj, runs, args.preset), Path(args.results), in_view)
+        s, c = object_section(obj, res, rollin_ablation(obj, runs, args.preset, {st.name: st for st in steps}), Path(args.results), in_view)
         sections += s
         checks += c
     lines += ["## Targets", "", "| object | target | measured | |", "|---|---|---|---|", *checks, ""]

@@ -84,7 +84,8 @@ class SeqConfig:
     para sees its every ``upsample``-th pixel, the very pixels of its own crop; the stages cut
     their patches from the fine crop, so a patch shows more than the global crop did.
     ``root_anchor``: the root stage's patch is centred on para's root keypoint (``estimate``) or
-    on the crop centre (``centre``, where the root keypoint may lie outside it)."""
+    on the crop centre (``centre``, where the root keypoint may lie outside it). ``sweeps``: after the
+    first pass down the tree, a second one with stages of its own, trained on the first one's states."""
 
     __pydantic_config__ = STRICT
     net: NetSpec = field(default_factory=lambda: NetSpec((Layer(16, 3, 2), Layer(32, 3, 2)), (128,)))
@@ -99,6 +100,7 @@ class SeqConfig:
     motion_scale: PositiveFloat = 0.1  # a stage's raw output x this is its motion (then tanh-bounded)
     upsample: PositiveInt = 1
     root_anchor: Literal["estimate", "centre"] = "centre"  # a run saved without it had the centre
+    sweeps: PositiveInt = 1  # passes down the tree, each with stages of its own trained on the states the last one left
 
     def __post_init__(self) -> None:
         if self.upsample % 2 == 0:
@@ -130,6 +132,7 @@ class TrainConfig:
     # fast the head moves joints: mouse val 6.29 mm at 0.1, 5.74 at 1.0, 5.80 at 3.0 (6k steps; baseline 5.66).
     twist_scale: PositiveFloat = 1.0
     root_rotation_scale: PositiveFloat = 1.0  # the root's rotation may be a half turn
+    root_rotation: Literal["twist", "6d"] = "twist"  # para's root: a twist, or a 6D rotation and a translation
     batch: PositiveInt = 64
     lr: PositiveFloat = 1e-3
     weight_decay: NonNegativeFloat = 1e-5

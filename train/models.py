@@ -8,8 +8,8 @@ import torch
 from torch import nn
 
 import skeletons
-from skeletons.kinematics import Tree, compose, fk_joints, fk_twists
-from skeletons.lie import exp, transform_points
+from skeletons.kinematics import Tree, compose, fk_joints
+from skeletons.lie import exp, log, transform_points
 from train.config import TrainConfig
 from train.nets import ConvNet
 
@@ -87,33 +87,58 @@ def about(xi: torch.Tensor, pivot: torch.Tensor) -> torch.Tensor:
     return torch.cat([w, nu + torch.cross(pivot.expand_as(w), w, dim=-1)], -1)
 
 
+def rotation_6d(a: torch.Tensor) -> torch.Tensor:
+    """Two 3-vectors (..., 6) -> the rotation (..., 3, 3) whose first two columns they span (Gram-Schmidt,
+    Zhou et al. 2019): continuous over every rotation, where a rotation vector jumps at a half turn."""
+    x = nn.functional.normalize(a[..., :3], dim=-1)
+    y = nn.functional.normalize(a[..., 3:] - (x * a[..., 3:]).sum(-1, keepdim=True) * x, dim=-1)
+    return torch.stack([x, y, torch.cross(x, y, dim=-1)], -1)
+
+
 class Para(nn.Module):
     """deep-L2S-para: one CNN -> T twists -> forward kinematics (paper Eq. 4) from the home pose.
 
     The network's twist coordinates are taken about each keypoint's parent (the joint the bone
     turns about, :func:`about`) and the root's rotation is scaled up to reach any heading: the same
-    tangent vectors, better conditioned for regression."""
+    tangent vectors, better conditioned for regression. ``root_rotation: 6d`` gives the root its
+    rotation as two vectors (:func:`rotation_6d`) and its translation directly, instead of a twist."""
 
     def __init__(self, cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float):
         super().__init__()
+        self.root_6d = cfg.root_rotation == "6d"
         self.trunk = ConvNet(cfg.net, cfg.input_px)
-        self.head = nn.Linear(self.trunk.out_features, 6 * skel.num_keypoints)
+        self.head = nn.Linear(self.trunk.out_features, 6 * skel.num_keypoints + (3 if self.root_6d else 0))
         nn.init.zeros_(self.head.weight)
-        nn.init.zeros_(self.head.bias)  # zero twists: the home pose is the initial state
+        nn.init.zeros_(self.head.bias)  # zero twists (and the 6D root's identity below): the home pose at initialisation
         self.tree = Tree.from_parents(skel.parents)
         self.register_buffer("home", canonical_home(skel, cube_mm))
         self.register_buffer("pivot", pivots(skel, self.home))
         scale = torch.full((skel.num_keypoints, 6), cfg.twist_scale)
         scale[0, :3] = cfg.root_rotation_scale
         self.register_buffer("scale", scale)
+        self.register_buffer("identity_6d", torch.tensor([1.0, 0, 0, 0, 1, 0]))
+
+    def local(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, 1, R, R) -> each keypoint's local transform (B, T, 4, 4) in the home frame."""
+        out = self.head(self.trunk(image))
+        b, n = image.shape[0], self.home.shape[0]
+        if not self.root_6d:
+            return exp(about(self.scale * out.view(b, n, 6), self.pivot))
+        joints = exp(about(self.scale[1:] * out[:, 9:].reshape(b, n - 1, 6), self.pivot[1:]))
+        root = torch.cat([rotation_6d(self.identity_6d + out[:, :6]), (self.scale[0, 3:] * out[:, 6:9])[..., None]], -1)
+        bottom = torch.tensor([0.0, 0, 0, 1], dtype=root.dtype, device=root.device).expand(b, 1, 4)
+        return torch.cat([torch.cat([root, bottom], 1)[:, None], joints], 1)
 
     def twists(self, image: torch.Tensor) -> torch.Tensor:
-        """(B, 1, R, R) -> (B, T, 6), about the origin of the home frame."""
-        raw = self.head(self.trunk(image)).view(image.shape[0], -1, 6)
-        return about(self.scale * raw, self.pivot)
+        """(B, 1, R, R) -> (B, T, 6), about the origin of the home frame: the logarithms of :meth:`local`
+        (the network's own outputs unless the root is 6D)."""
+        if not self.root_6d:
+            raw = self.head(self.trunk(image)).view(image.shape[0], -1, 6)
+            return about(self.scale * raw, self.pivot)
+        return log(self.local(image))
 
     def forward(self, image: torch.Tensor, center: torch.Tensor | None = None) -> torch.Tensor:
-        return fk_twists(self.twists(image), self.home, self.tree)
+        return transform_points(compose(self.local(image), self.tree), self.home)
 
 
 class ParaDof(nn.Module):
@@ -225,9 +250,10 @@ class Seq(nn.Module):
         self.parents = list(skel.parents)
         self.tree = Tree.from_parents(skel.parents)
         self.children_of = [[c for c, q in enumerate(self.parents) if q == t] for t in range(len(self.parents))]
-        self.stages = nn.ModuleList(Stage(cfg, 1 + len(ch)) for ch in self.children_of)
+        self.stages = nn.ModuleList(Stage(cfg, 1 + len(ch)) for _ in range(cfg.seq.sweeps) for ch in self.children_of)
         self.cube_mm, self.patch, self.px, self.scale = cube_mm, cfg.seq.patch, cfg.seq.input_px, cfg.seq.motion_scale
         self.upsample, self.root_at_estimate = cfg.seq.upsample, cfg.seq.root_anchor == "estimate"
+        self.sweeps = cfg.seq.sweeps
 
     def tree_transforms(self, local: torch.Tensor) -> torch.Tensor:
         """Local transforms (B, T, 4, 4) -> accumulated g_{1:t} (B, T, 4, 4)."""
@@ -261,27 +287,33 @@ class Seq(nn.Module):
         recentred = ((patch - anchor[:, 2, None, None, None]) / self.patch).clamp(-1, 1)
         return torch.where(patch < 1, recentred, patch)
 
-    def update(self, t: int, image: torch.Tensor, center: torch.Tensor, g_parent: torch.Tensor | None,
+    def keypoint(self, k: int) -> int:
+        """The keypoint that stage k refines: sweep after sweep, each in kinematic order."""
+        return k % len(self.parents)
+
+    def update(self, k: int, image: torch.Tensor, center: torch.Tensor, g_parent: torch.Tensor | None,
                local: torch.Tensor) -> torch.Tensor:
-        """Stage t's new local transform l_t (B, 4, 4), given its parent's final g_{1:p} (None: root)."""
+        """Stage k's new local transform l_t (B, 4, 4) of its keypoint t, given t's parent's final g_{1:p} (None: root)."""
+        t = self.keypoint(k)
         home, lt = self.para.home, local[:, t]
         g_t = lt if g_parent is None else g_parent @ lt
         anchor = self.anchor(t, g_parent, g_t, center)
         points = [transform_points(g_t, home[t])] + [transform_points(g_t @ local[:, c], home[c]) for c in self.children_of[t]]
         state = torch.cat([(x - anchor) / self.patch for x in points], -1).clamp(-STATE_BOUND, STATE_BOUND)
-        eta = MOTION_BOUND * torch.tanh(self.scale * self.stages[t](self.patch_at(image, center, anchor), state) / MOTION_BOUND)
+        eta = MOTION_BOUND * torch.tanh(self.scale * self.stages[k](self.patch_at(image, center, anchor), state) / MOTION_BOUND)
         return lt @ exp(adjoint_inverse(g_t, about(eta, anchor)))
 
-    def step(self, image: torch.Tensor, center: torch.Tensor, local: torch.Tensor, t: int) -> torch.Tensor:
-        """Apply stage t: new local transforms (B, T, 4, 4)."""
+    def step(self, image: torch.Tensor, center: torch.Tensor, local: torch.Tensor, k: int) -> torch.Tensor:
+        """Apply stage k: new local transforms (B, T, 4, 4)."""
+        t = self.keypoint(k)
         p = self.parents[t]
-        upd = self.update(t, image, center, None if p < 0 else self.tree_transforms(local)[:, p], local)
+        upd = self.update(k, image, center, None if p < 0 else self.tree_transforms(local)[:, p], local)
         return torch.cat([local[:, :t], upd[:, None], local[:, t + 1:]], 1)
 
     def initial(self, image: torch.Tensor) -> torch.Tensor:
         """Para's state (B, T, 4, 4) from seq's (fine) crop."""
         with torch.no_grad():
-            return exp(self.para.twists(self.para_view(image)))
+            return self.para.local(self.para_view(image))
 
     def forward(self, image: torch.Tensor, center: torch.Tensor | None = None, upto: int | None = None) -> torch.Tensor:
         """Para's state refined by stages 0..upto-1 (all by default) -> keypoints (B, T, 3)."""
@@ -293,17 +325,21 @@ class Seq(nn.Module):
                upto: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """A state (B, T, 4, 4) refined by stages 0..upto-1 -> (keypoints (B, T, 3), the final state).
 
-        Same result as applying :meth:`step` in order, in O(T): in kinematic order, g_{1:p} of
+        Same result as applying :meth:`step` in order, in O(T) a sweep: in kinematic order, g_{1:p} of
         stage t's parent is final once stage p has run, and stage t changes only l_t."""
-        n = len(self.stages) if upto is None else upto
-        g: list[torch.Tensor] = []
-        final: list[torch.Tensor] = []
-        for t, p in enumerate(self.parents):
-            g_parent = None if p < 0 else g[p]
-            lt = self.update(t, image, center, g_parent, local) if t < n else local[:, t]
-            final.append(lt)
-            g.append(lt if g_parent is None else g_parent @ lt)
-        return transform_points(torch.stack(g, 1), self.para.home), torch.stack(final, 1)
+        n, count = len(self.stages) if upto is None else upto, len(self.parents)
+        for sweep in range(self.sweeps):
+            g: list[torch.Tensor] = []
+            final: list[torch.Tensor] = []
+            for t, p in enumerate(self.parents):
+                k, g_parent = sweep * count + t, None if p < 0 else g[p]
+                lt = self.update(k, image, center, g_parent, local) if k < n else local[:, t]
+                final.append(lt)
+                g.append(lt if g_parent is None else g_parent @ lt)
+            local = torch.stack(final, 1)
+            if (sweep + 1) * count >= n:
+                break
+        return transform_points(torch.stack(g, 1), self.para.home), local
 
 
 def keypoint_loss(pred: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:

@@ -27,7 +27,7 @@ from train.loop import batch_indices, evaluate, load_data, optimizer, per_keypoi
 from train.models import Para, Seq, keypoint_loss, mean_error_mm
 from train.run import METRICS, RunError, atomic_write, load_config, load_weights, run_dir, save_json, save_weights
 
-PARA_NETWORK = ("input_px", "net", "twist_scale", "root_rotation_scale")  # what seq rebuilds para from
+PARA_NETWORK = ("input_px", "net", "twist_scale", "root_rotation_scale", "root_rotation")  # what seq rebuilds para from
 
 
 def para_config(cfg: TrainConfig) -> TrainConfig:
@@ -116,7 +116,7 @@ def fit(model: Seq, cfg: TrainConfig, train_set: Prepared, val_set: Prepared, ro
         else:
             pick = torch.from_numpy(rng.random(len(train_set)) < cfg.seq.beta)
             states = torch.where(pick[:, None, None, None], learned, reference)
-        train_stage(model, cfg, train_set, states, t, steps, tree.subtree(t))
+        train_stage(model, cfg, train_set, states, t, steps, tree.subtree(model.keypoint(t)))
         after = float(evaluate_upto(model, val_set, t + 1).mean())
         if not after <= before:  # worse on validation (or not finite): keep the state as it was
             model.stages[t].reset()
@@ -124,7 +124,7 @@ def fit(model: Seq, cfg: TrainConfig, train_set: Prepared, val_set: Prepared, ro
             after = before
         learned = run_stages(model, train_set, learned, t)
         with torch.no_grad():
-            reference = reference_action(model, reference, train_set.joints, t)
+            reference = reference_action(model, reference, train_set.joints, model.keypoint(t))
         curve.append(after)
         before = after
     return curve, resets

@@ -111,3 +111,19 @@ def test_writing_the_tables_again_keeps_the_full_frame_section(tmp_path: Path) -
     write_results(out, args, [], {}, tmp_path / "runs", "tomorrow", "def")
     text = out.read_text()
     assert text.count(BEGIN) == 1 and section in text and "at commit `def`" in text
+
+
+def test_rollin_ablation_of_a_run_not_on_this_machine_is_what_its_steps_printed(tmp_path: Path) -> None:
+    from bench.paper_table import Step, rollin_ablation
+
+    runs = tmp_path / "runs"
+    seq0 = {"para_val_mean_mm": 10.3, "rollin_ablation": {"val_mean_mm": {"learned": 10.0, "reference": 10.1, "dagger": 10.05}}}
+    (runs / "mouse" / "seq-fast").mkdir(parents=True)
+    (runs / "mouse" / "seq-fast" / "metrics.json").write_text(json.dumps(seq0))
+    seq1 = {"val_mean_mm": 9.9, "rollin_ablation": {"steps_per_stage": 9, "val_mean_mm": {"learned": 10.8, "reference": 10.9, "dagger": 10.85}}}
+    done = {"mouse: train seq (seed 1)": Step("mouse: train seq (seed 1)", [], log=["noise", f"runs/seed-1/mouse/seq-fast: {json.dumps(seq1)}"]),
+            "mouse: train para (seed 1)": Step("mouse: train para (seed 1)", [], log=['runs/seed-1/mouse/para-fast: {"val_mean_mm": 11.1}']),
+            "mouse: train seq (seed 2)": Step("mouse: train seq (seed 2)", [], log=["killed before its metrics"])}
+    got = rollin_ablation("mouse", runs, "fast", done)
+    assert got == {0: {"para": 10.3, "learned": 10.0, "reference": 10.1, "dagger": 10.05},
+                   1: {"para": 11.1, "learned": 10.8, "reference": 10.9, "dagger": 10.85}}

@@ -204,10 +204,12 @@ def test_torchrun_trains_tiny_preset(tiny_data: Path, tmp_path: Path) -> None:
     assert metrics["steps"] == 4 and np.isfinite(metrics["val_mean_mm"])
 
 
-def test_seq_forward_equals_its_steps_in_order() -> None:
+@pytest.mark.parametrize("sweeps", [1, 2])
+def test_seq_forward_equals_its_steps_in_order(sweeps: int) -> None:
     skel = skeletons.load("hand")
-    cfg = resolve("hand", "seq", "tiny")
+    cfg = resolve("hand", "seq", "tiny", [f"seq.sweeps={sweeps}"])
     model = Seq(cfg, skel, 300.0, Para(cfg, skel, 300.0))
+    assert len(model.stages) == sweeps * skel.num_keypoints
     torch.manual_seed(1)
     for p in model.parameters():
         torch.nn.init.normal_(p, std=0.2)
@@ -215,20 +217,25 @@ def test_seq_forward_equals_its_steps_in_order() -> None:
     center = torch.tensor([[10.0, -20.0, 600.0], [0.0, 5.0, 700.0]])
     with torch.no_grad():
         local = model.initial(image)
-        for t in range(skel.num_keypoints):
-            local = model.step(image, center, local, t)
+        for k in range(len(model.stages)):
+            local = model.step(image, center, local, k)
+            if k == skel.num_keypoints + 2:  # part of the second sweep
+                assert torch.allclose(model(image, center, upto=k + 1), model.keypoints(local), atol=1e-5)
         assert torch.allclose(model(image, center), model.keypoints(local), atol=1e-5)
         assert torch.allclose(model(image, center, upto=0), model.para(model.para_view(image)), atol=1e-6)
 
 
-def test_seq_never_leaves_validation_worse_than_para(tiny_data: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("sweeps", [1, 2])
+def test_seq_never_leaves_validation_worse_than_para(tiny_data: Path, tmp_path: Path, sweeps: int) -> None:
     from train.seq import train_seq
 
-    cfg = _cfg(tiny_data, tmp_path, "seq", "steps=200", "eval_every=200", "seq.steps=60", "lr=0.01")  # a high lr: stages that overshoot
+    cfg = _cfg(tiny_data, tmp_path, "seq", "steps=200", "eval_every=200", "seq.steps=60", "lr=0.01",  # a high lr: stages that overshoot
+               f"seq.sweeps={sweeps}")
     skel = skeletons.load("mouse")
     fine = prepare(tiny_data / "mouse" / "train", skel, cfg), prepare(tiny_data / "mouse" / "val", skel, cfg)  # seq's fine crops
     m = train_seq(cfg, progress=False, data=fine)
     curve = [m["para_val_mean_mm"], *m["val_mean_mm_after_stage"]]
+    assert len(curve) == 1 + sweeps * skel.num_keypoints
     assert all(b <= a for a, b in zip(curve, curve[1:], strict=False)), curve
     assert m["val_mean_mm"] <= m["para_val_mean_mm"] + 1e-6
 
