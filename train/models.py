@@ -116,7 +116,7 @@ class Para(nn.Module):
         scale = torch.full((skel.num_keypoints, 6), cfg.twist_scale)
         scale[0, :3] = cfg.root_rotation_scale
         self.register_buffer("scale", scale)
-        self.register_buffer("identity_6d", torch.tensor([1.0, 0, 0, 0, 1, 0]))
+        self.register_buffer("identity_6d", torch.tensor([1.0, 0, 0, 0, 1, 0]), persistent=False)  # runs saved before it load
 
     def local(self, image: torch.Tensor) -> torch.Tensor:
         """(B, 1, R, R) -> each keypoint's local transform (B, T, 4, 4) in the home frame."""
