@@ -29,7 +29,8 @@ OBJECTS = ("mouse", "fish", "hand")
 MAZES = ("plus_maze", "y_maze")
 MOUSE_TRAIN_KINDS = ("open_square", "open_round", "home_cage", "operant")  # mazes held out of training
 BEGIN, END = "<!-- fullframe:begin -->", "<!-- fullframe:end -->"
-FAST = ["seq.ablation=false"]  # the roll-in ablation belongs to the paper table, not here
+# the roll-in ablation belongs to the paper table, not here; one seq sweep, as RESULTS.md's tracking speeds were measured
+FAST = ["seq.ablation=false", "seq.sweeps=1"]
 # full frames for the learned detector and its verifier: frames (train, val) and the synth seed
 DETECT_FRAMES = {"mouse": (2000, 300, 11), "fish": (1500, 200, 21), "hand": (1500, 200, 21)}
 # Tried and not kept: each detector trained 10000 steps on more frames (detect_train2: mouse 2000, fish 1500, hand

@@ -20,6 +20,10 @@ default:
     root_anchor: estimate
     steps: 2500  # per stage; 1000 gave mouse seq/para 0.92, 2500 0.90 (val, 30k train, before the 3x crop)
     ablation_steps: 200
+mouse:
+  # Three sweeps down the chain, each with stages of its own (seed 0, table data, para 10.51 mm on val): seq 9.27 mm
+  # after one, 8.92 after two, 8.80 after three (seq / para 0.882, 0.849, 0.837); network FPS at batch 1 about 1 / sweeps.
+  seq: {sweeps: 3}
 fish:
   seq: {steps: 2000, patch: 0.2}  # 10 mm at 32 px: 0.31 mm/px against the global crop's 0.78
 hand:
