@@ -234,7 +234,8 @@ class Stage(nn.Module):
 
 
 class Seq(nn.Module):
-    """deep-L2S-seq: T stage CNNs in kinematic order; the initial state is para's prediction.
+    """deep-L2S-seq: T stage CNNs in kinematic order (``seq.sweeps`` such passes, each with stages of its
+    own: stage k refines keypoint k mod T); the initial state is para's prediction.
 
     Stage t sees a local patch around its parent's current estimate (the root stage: its own, para's root
     estimate, or the crop centre) and the partial skeleton there, and regresses a motion of t's subtree about that

@@ -113,3 +113,24 @@ def test_an_export_agrees_despite_one_output_a_pixel_off_but_not_when_it_compute
     assert not agrees(ref + 3e-3, ref)  # every output off: another computation
     assert not agrees(ref + np.where(np.arange(21) == 3, 0.5, 0)[None, :, None], ref)  # one keypoint far off
     assert not agrees(ref[:, :20], ref)
+
+
+def test_a_seq_of_two_sweeps_on_a_6d_root_para_runs_in_onnx_runtime_as_in_torch():
+    """The options that change the network's graph (seq.sweeps, root_rotation) export without falling back."""
+    import skeletons
+    from train.config import resolve
+    from train.models import Para, Seq
+
+    cfg = resolve("mouse", "seq", "tiny", ["seq.sweeps=2", "root_rotation=6d"])
+    skel = skeletons.load("mouse")
+    torch.manual_seed(2)
+    model = Seq(cfg, skel, 150.0, Para(cfg, skel, 150.0))
+    for p in model.parameters():
+        nn.init.normal_(p, std=0.1)
+    x = torch.rand(3, 1, cfg.model_px, cfg.model_px) * 2 - 1
+    c = torch.tensor([[5.0, -8.0, 700.0], [0.0, 0.0, 650.0], [-12.0, 3.0, 800.0]])
+    run = Compiled(model, "onnxruntime", "seq")
+    got = run(x, c)
+    assert not run.fell_back
+    with torch.no_grad():
+        np.testing.assert_allclose(got.numpy(), model(x, c).numpy(), atol=1e-4)
