@@ -129,7 +129,8 @@ class TrainConfig:
     # 3000 steps): k=5 12.22 mm, 8 10.33, 10 10.22, 14 9.92: the widest bottleneck wins, so 30 (14 for the mouse).
     pca_k: PositiveInt = 30
     # para's raw outputs x this are its twists (zero: the home pose at initialisation). Under Adam it sets how
-    # fast the head moves joints: mouse val 6.29 mm at 0.1, 5.74 at 1.0, 5.80 at 3.0 (6k steps; baseline 5.66).
+    # fast the head moves joints: mouse val 6.29 mm at 0.1, 5.74 at 1.0, 5.80 at 3.0 (6k steps; baseline 5.66); fish (table data,
+    # seed 0, at 4e12047) 2.55 at 0.5, 2.45 at 1.0, 2.51 at 2.0.
     twist_scale: PositiveFloat = 1.0
     root_rotation_scale: PositiveFloat = 1.0  # the root's rotation may be a half turn
     root_rotation: Literal["twist", "6d"] = "twist"  # para's root: a twist, or a 6D rotation and a translation
