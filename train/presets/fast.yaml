@@ -22,7 +22,8 @@ default:
     ablation_steps: 200
 mouse:
   # Three sweeps down the chain, each with stages of its own (seed 0, table data, para 10.51 mm on val): seq 9.27 mm
-  # after one, 8.92 after two, 8.80 after three (seq / para 0.882, 0.849, 0.837); network FPS at batch 1 about 1 / sweeps.
+  # after one, 8.92 after two, 8.80 after three (seq / para 0.882, 0.849, 0.837). Network FPS as a fraction of para's in the
+  # same eval, one sweep -> three: 0.25 -> 0.11 at batch 1, 0.31 -> 0.15 at batch 64 (215 and 868 FPS in RESULTS.md).
   seq: {sweeps: 3}
 fish:
   seq: {steps: 2000, patch: 0.2}  # 10 mm at 32 px: 0.31 mm/px against the global crop's 0.78
