@@ -89,6 +89,14 @@ def label(tile: np.ndarray, text: str) -> np.ndarray:
     return tile
 
 
+def stage_label(model: Seq, upto: int) -> str:
+    """A refinement tile's name: para, or the stage last applied (with its sweep when there are several)."""
+    if upto == 0:
+        return "para"
+    sweep, t = divmod(upto - 1, len(model.parents))
+    return f"stage {t + 1}" if model.sweeps == 1 else f"sweep {sweep + 1} stage {t + 1}"
+
+
 def seq_refinement(model: Seq, image: torch.Tensor, center: torch.Tensor, cube_mm: float, sample: dict[str, np.ndarray],
                    parents: list[int], span: float) -> np.ndarray:
     """One frame after para and after each seq stage: the paper's keypoint-by-keypoint figure."""
@@ -97,5 +105,5 @@ def seq_refinement(model: Seq, image: torch.Tensor, center: torch.Tensor, cube_m
         for upto in range(len(model.stages) + 1):
             out = model(image, center, upto=upto)
             mm = (out.double() * cube_mm / 2 + center[:, None].double()).numpy()[0]
-            tiles.append(label(overlay(sample, {"seq" if upto else "para": mm}, parents, span, 160), "para" if upto == 0 else f"stage {upto}"))
+            tiles.append(label(overlay(sample, {"seq" if upto else "para": mm}, parents, span, 160), stage_label(model, upto)))
     return grid(tiles, min(len(tiles), 8))
