@@ -310,13 +310,13 @@ def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
 
 def recentring_sentence(all_res: dict[str, dict[str, Any]]) -> str:
     """Which re-centring rule each object's runs used, as RESULTS.md says it."""
+    from infer.recentring import TRAINING
+
     rules = {obj: {m: r[m].get("recentring") for m in ("para", "seq") if m in r} for obj, r in all_res.items()}
     if not any(v for r in rules.values() for v in r.values()):
         return ""
     each = "; ".join(f"{obj} " + (next(iter(r.values())) if len(set(r.values())) == 1 else ", ".join(f"{m} {v}" for m, v in r.items()))
                      for obj, r in rules.items())
-    from infer.recentring import TRAINING
-
     return ("The re-centring pass crops by each pose run's rule, chosen on `detect_val` (`infer recentre`, `infer.recentring`; "
             f"training's is {TRAINING.label}): {each}. ")
 

@@ -92,13 +92,21 @@ def seed_dirs(seed: int, runs: Path, results: Path) -> tuple[Path, Path]:
     return (runs, results) if seed == 0 else (runs / f"seed-{seed}", results / f"seed-{seed}")
 
 
+def seed_tag(seed: int) -> str:
+    """What a seed's step names end with (seed 0: nothing, as before seeds existed)."""
+    return "" if seed == 0 else f" (seed {seed})"
+
+
+SEED_TAG = re.compile(r" \(seed (\d+)\)$")  # seed_tag's text, read back
+
+
 def plan(obj: str, preset: str, size: str, data: Path, runs: Path, results: Path, workers: int,
          seeds: Sequence[int] = (0,)) -> list[Step]:
     steps = [Step(f"{obj}: synth", ["-m", "synth", "all", "--object", obj, "--size", size, "--root", str(data),
                                     "--workers", str(workers), "--quiet"])]
     for seed in seeds:
         sruns, sres = seed_dirs(seed, runs, results)
-        tag, extra = ("", []) if seed == 0 else (f" (seed {seed})", [f"seed={seed}"])
+        tag, extra = seed_tag(seed), ([] if seed == 0 else [f"seed={seed}"])
         where = [f"data={data}", f"runs={sruns}", *extra]
         steps += [Step(f"{obj}: train {m}{tag}", ["-m", "train", "--object", obj, "--method", m, "--preset", preset, "--quiet", *where])
                   for m in (NAMES if seed == 0 else SEED_METHODS)]
@@ -322,7 +330,7 @@ def twists_section(all_res: dict[str, dict[str, Any]]) -> list[str]:
 def logged_metrics(step: Step | None) -> dict[str, Any] | None:
     """The metrics a train step printed last (``<run folder>: {json}``), as steps.json keeps them."""
     for line in reversed(step.log if step is not None else []):
-        head, sep, tail = line.partition(": {")
+        _, sep, tail = line.partition(": {")
         if sep:
             try:
                 return json.loads("{" + tail)
@@ -335,15 +343,14 @@ def rollin_ablation(obj: str, runs: Path, preset: str, done: dict[str, Step] | N
     """Per seed with a seq run: para's validation error and each roll-in's, from seq's metrics.json; where the
     run is not on this machine, from what its para and seq steps printed (steps.json)."""
     out, done = {}, done or {}
-    logged = {int(m.group(1)) for n in done if (m := re.search(r"\(seed (\d+)\)$", n))}
+    logged = {int(m.group(1)) for n in done if (m := SEED_TAG.search(n))}
     for seed in sorted({s for s, _ in seed_folders(runs)} | logged):
         path = seed_dirs(seed, runs, Path())[0] / obj / f"seq-{preset}" / "metrics.json"
-        tag = "" if seed == 0 else f" (seed {seed})"
         if path.is_file():
             m = json.loads(path.read_text())
             para, vals = m["para_val_mean_mm"], m.get("rollin_ablation", {}).get("val_mean_mm", {})
         else:
-            seq, para_m = logged_metrics(done.get(f"{obj}: train seq{tag}")), logged_metrics(done.get(f"{obj}: train para{tag}"))
+            seq, para_m = (logged_metrics(done.get(f"{obj}: train {m}{seed_tag(seed)}")) for m in ("seq", "para"))
             vals = (seq or {}).get("rollin_ablation", {}).get("val_mean_mm", {})
             para = (para_m or {}).get("val_mean_mm")
         if vals and para is not None:

@@ -355,8 +355,7 @@ class PoseEstimator:
         """(network input, centre) of a re-centring pass around an estimate's keypoints (T, 3) mm, by
         the run's :class:`infer.recentring.Recentring` (or ``rule``)."""
         rule = rule or self.recentring
-        c = keypoints.mean(0).astype(np.float64)
-        centre = rule.centre(c, self.refine(d, k, c, rule.iters) if rule.refines else None)
+        centre = rule.around(keypoints.mean(0).astype(np.float64), lambda c, n: self.refine(d, k, c, n))
         return self.crop(d, k, centre), centre
 
     def crop_around(self, depth: np.ndarray, intrinsics, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -22,6 +22,7 @@ the frame rate, so one pass stays (:data:`infer.estimator.RECENTRE`).
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -61,6 +62,11 @@ class Recentring:
         object points around it, so the centroid)."""
         c = np.asarray(centroid, np.float64)
         return c if refined is None else c + self.pull * (np.asarray(refined, np.float64) - c)
+
+    def around(self, centroid: np.ndarray, refine: Callable[[np.ndarray, int], np.ndarray | None]) -> np.ndarray:
+        """:meth:`centre` with ``refine(centroid, iters)`` (the caller's centre of mass: the estimator's
+        or the tracker's) called only when the rule needs it."""
+        return self.centre(centroid, refine(centroid, self.iters) if self.refines else None)
 
 
 TRAINING = Recentring()  # training's crops: two steps, all the way

@@ -31,6 +31,7 @@ from collections import defaultdict
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 
 import cv2
@@ -40,7 +41,6 @@ import torch
 from infer.estimator import PoseEstimator, check_depth, training_plane
 from infer.foreground import Foreground, back_project, build_background
 from infer.readers import Recording
-from infer.recentring import Recentring
 from infer.session import SessionMeta, SessionWriter
 from synth.camera import Intrinsics, project
 from train.data import floor_of
@@ -212,10 +212,6 @@ class Tracker:
                 return c
             c = pts.mean(0, dtype=np.float64)
         return c
-
-    def recentred(self, depth: np.ndarray, c: np.ndarray, rule: Recentring) -> np.ndarray:
-        """The re-centring pass's centre around an estimate's centroid ``c`` by ``rule``."""
-        return rule.centre(c, self.refine(depth, c, rule.iters) if rule.refines else None)
 
     def crop(self, depth: np.ndarray, c: np.ndarray) -> np.ndarray:
         """The network input (R, R) at centre ``c``, as training's (walls above the floor band
@@ -520,7 +516,7 @@ class Tracker:
         centers, rule = guesses, self.est.recentring
         for p in range(1 + self.est.recentre):
             with self.timer("crop"):  # the first crop as training's; re-centring by the run's rule (infer.recentring)
-                centers = np.stack([self.refine(frames[i], c) if p == 0 else self.recentred(frames[i], c, rule)
+                centers = np.stack([self.refine(frames[i], c) if p == 0 else rule.around(c, partial(self.refine, frames[i]))
                                     for i, c in zip(idx, centers, strict=True)])
                 images = np.stack([self.crop(frames[i], c) for i, c in zip(idx, centers, strict=True)])
             with self.timer("network"):

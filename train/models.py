@@ -120,10 +120,10 @@ class Para(nn.Module):
 
     def local(self, image: torch.Tensor) -> torch.Tensor:
         """(B, 1, R, R) -> each keypoint's local transform (B, T, 4, 4) in the home frame."""
+        if not self.root_6d:
+            return exp(self.twists(image))
         out = self.head(self.trunk(image))
         b, n = image.shape[0], self.home.shape[0]
-        if not self.root_6d:
-            return exp(about(self.scale * out.view(b, n, 6), self.pivot))
         joints = exp(about(self.scale[1:] * out[:, 9:].reshape(b, n - 1, 6), self.pivot[1:]))
         root = torch.cat([rotation_6d(self.identity_6d + out[:, :6]), (self.scale[0, 3:] * out[:, 6:9])[..., None]], -1)
         bottom = torch.tensor([0.0, 0, 0, 1], dtype=root.dtype, device=root.device).expand(b, 1, 4)
@@ -132,10 +132,10 @@ class Para(nn.Module):
     def twists(self, image: torch.Tensor) -> torch.Tensor:
         """(B, 1, R, R) -> (B, T, 6), about the origin of the home frame: the logarithms of :meth:`local`
         (the network's own outputs unless the root is 6D)."""
-        if not self.root_6d:
-            raw = self.head(self.trunk(image)).view(image.shape[0], -1, 6)
-            return about(self.scale * raw, self.pivot)
-        return log(self.local(image))
+        if self.root_6d:
+            return log(self.local(image))
+        raw = self.head(self.trunk(image)).view(image.shape[0], -1, 6)
+        return about(self.scale * raw, self.pivot)
 
     def forward(self, image: torch.Tensor, center: torch.Tensor | None = None) -> torch.Tensor:
         return transform_points(compose(self.local(image), self.tree), self.home)
