@@ -35,6 +35,44 @@ class Tree:
                 inside.add(n)
         return sorted(inside)
 
+    def neighbours(self) -> list[list[int]]:
+        """Each node's parent and children, as an undirected graph."""
+        out: list[list[int]] = [[] for _ in self.parents]
+        for n, p in enumerate(self.parents):
+            if p >= 0:
+                out[n].append(p)
+                out[p].append(n)
+        return [sorted(a) for a in out]
+
+    def centre(self) -> int:
+        """The node whose farthest node is fewest hops away (the first such): a chain's middle."""
+        nbrs = self.neighbours()
+
+        def eccentricity(root: int) -> int:
+            depth, todo = {root: 0}, [root]
+            for n in todo:
+                for m in nbrs[n]:
+                    if m not in depth:
+                        depth[m] = depth[n] + 1
+                        todo.append(m)
+            return max(depth.values())
+
+        return min(range(len(self.parents)), key=eccentricity)
+
+    def rerooted(self, root: int) -> tuple[Tree, tuple[int, ...]]:
+        """The same undirected tree hung from ``root``: (the tree over the new order, order), where
+        new node i is old node ``order[i]``, breadth first from the root (parents before children)."""
+        nbrs, order, parent = self.neighbours(), [root], {root: -1}
+        for n in order:
+            for m in nbrs[n]:
+                if m not in parent:
+                    parent[m] = n
+                    order.append(m)
+        if len(order) != len(self.parents):
+            raise ValueError(f"rerooted: node {root} reaches {len(order)} of {len(self.parents)} nodes (a forest)")
+        index = {n: i for i, n in enumerate(order)}
+        return Tree(tuple(-1 if parent[n] < 0 else index[parent[n]] for n in order)), tuple(order)
+
 
 def compose(local: torch.Tensor, tree: Tree) -> torch.Tensor:
     """Accumulate transforms down a tree: ``G_n = G_parent(n) @ local_n``.

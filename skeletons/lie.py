@@ -184,6 +184,13 @@ def log(g: torch.Tensor) -> torch.Tensor:
     return torch.cat([w, nu], -1)
 
 
+def inverse(g: torch.Tensor) -> torch.Tensor:
+    """Inverse of rigid transforms (..., 4, 4): ``(R^T, -R^T t)``, rigid to the last bit of R."""
+    rt = g[..., :3, :3].transpose(-1, -2)
+    top = torch.cat([rt, -(rt @ g[..., :3, 3:])], -1)
+    return torch.cat([top, g[..., 3:, :]], -2)
+
+
 def transform_points(g: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
     """Apply transforms to points: g (..., 4, 4), x (..., 3) -> (..., 3)."""
     return (g[..., :3, :3] @ x[..., None])[..., 0] + g[..., :3, 3]

@@ -134,6 +134,7 @@ class TrainConfig:
     twist_scale: PositiveFloat = 1.0
     root_rotation_scale: PositiveFloat = 1.0  # the root's rotation may be a half turn
     root_rotation: Literal["twist", "6d"] = "twist"  # para's root: a twist, or a 6D rotation and a translation
+    para_root: Literal["first", "centre"] = "first"  # para's twists compose from keypoint 0 or from the tree's centre
     batch: PositiveInt = 64
     lr: PositiveFloat = 1e-3
     weight_decay: NonNegativeFloat = 1e-5

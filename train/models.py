@@ -9,7 +9,7 @@ from torch import nn
 
 import skeletons
 from skeletons.kinematics import Tree, compose, fk_joints
-from skeletons.lie import exp, log, transform_points
+from skeletons.lie import exp, inverse, log, transform_points
 from train.config import TrainConfig
 from train.nets import ConvNet
 
@@ -75,9 +75,9 @@ class DeepPrior(nn.Module):
         return self.prior(self.encode(image)).view(image.shape[0], -1, 3)
 
 
-def pivots(skel: skeletons.Skeleton, home: torch.Tensor) -> torch.Tensor:
-    """Where each keypoint's twist is expressed: its parent's home position (root: the origin)."""
-    return torch.stack([home[p] if p >= 0 else torch.zeros(3) for p in skel.parents])
+def pivots(tree: Tree, home: torch.Tensor) -> torch.Tensor:
+    """Where each node's twist is expressed: its parent's home position (root: the origin)."""
+    return torch.stack([home[p] if p >= 0 else torch.zeros(3) for p in tree.parents])
 
 
 def about(xi: torch.Tensor, pivot: torch.Tensor) -> torch.Tensor:
@@ -101,7 +101,10 @@ class Para(nn.Module):
     The network's twist coordinates are taken about each keypoint's parent (the joint the bone
     turns about, :func:`about`) and the root's rotation is scaled up to reach any heading: the same
     tangent vectors, better conditioned for regression. ``root_rotation: 6d`` gives the root its
-    rotation as two vectors (:func:`rotation_6d`) and its translation directly, instead of a twist."""
+    rotation as two vectors (:func:`rotation_6d`) and its translation directly, instead of a twist.
+    ``para_root: centre`` composes the twists down the skeleton hung from its centre keypoint
+    (:meth:`Tree.centre`): a chain's depth and lever arms halve. Either way :meth:`local` gives the
+    transforms on the skeleton's own tree, which seq refines."""
 
     def __init__(self, cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float):
         super().__init__()
@@ -112,33 +115,52 @@ class Para(nn.Module):
         nn.init.zeros_(self.head.bias)  # zero twists (and the 6D root's identity below): the home pose at initialisation
         self.tree = Tree.from_parents(skel.parents)
         self.register_buffer("home", canonical_home(skel, cube_mm))
-        self.register_buffer("pivot", pivots(skel, self.home))
+        root = self.tree.centre() if cfg.para_root == "centre" else 0
+        self.rerooted = root != 0
+        self.twist_tree, order = self.tree.rerooted(root) if self.rerooted else (self.tree, tuple(range(skel.num_keypoints)))
+        # the twist tree's node i is keypoint order[i]; keypoint t is node unorder[t]. Derived, so not saved
+        self.register_buffer("unorder", torch.argsort(torch.tensor(order)), persistent=False)
+        self.register_buffer("pivot", pivots(self.twist_tree, self.home[list(order)]))
         scale = torch.full((skel.num_keypoints, 6), cfg.twist_scale)
         scale[0, :3] = cfg.root_rotation_scale
         self.register_buffer("scale", scale)
         self.register_buffer("identity_6d", torch.tensor([1.0, 0, 0, 0, 1, 0]), persistent=False)  # runs saved before it load
 
-    def local(self, image: torch.Tensor) -> torch.Tensor:
-        """(B, 1, R, R) -> each keypoint's local transform (B, T, 4, 4) in the home frame."""
-        if not self.root_6d:
-            return exp(self.twists(image))
+    def twist_local(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, 1, R, R) -> each twist-tree node's local transform (B, T, 4, 4) in the home frame."""
         out = self.head(self.trunk(image))
         b, n = image.shape[0], self.home.shape[0]
+        if not self.root_6d:
+            return exp(about(self.scale * out.view(b, n, 6), self.pivot))
         joints = exp(about(self.scale[1:] * out[:, 9:].reshape(b, n - 1, 6), self.pivot[1:]))
         root = torch.cat([rotation_6d(self.identity_6d + out[:, :6]), (self.scale[0, 3:] * out[:, 6:9])[..., None]], -1)
         bottom = torch.tensor([0.0, 0, 0, 1], dtype=root.dtype, device=root.device).expand(b, 1, 4)
         return torch.cat([torch.cat([root, bottom], 1)[:, None], joints], 1)
 
+    def transforms(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, 1, R, R) -> each keypoint's accumulated transform (B, T, 4, 4), in keypoint order."""
+        g = compose(self.twist_local(image), self.twist_tree)
+        return g[:, self.unorder] if self.rerooted else g
+
+    def local(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, 1, R, R) -> each keypoint's local transform (B, T, 4, 4) on the skeleton's own tree."""
+        if not self.rerooted:
+            return self.twist_local(image)
+        g = self.transforms(image)
+        parents = self.tree.parents
+        up = inverse(g[:, [max(p, 0) for p in parents]]) @ g
+        return torch.where(torch.tensor([p < 0 for p in parents], device=g.device)[:, None, None], g, up)
+
     def twists(self, image: torch.Tensor) -> torch.Tensor:
         """(B, 1, R, R) -> (B, T, 6), about the origin of the home frame: the logarithms of :meth:`local`
-        (the network's own outputs unless the root is 6D)."""
-        if self.root_6d:
+        (the network's own outputs for a twist root on the skeleton's own tree)."""
+        if self.root_6d or self.rerooted:
             return log(self.local(image))
         raw = self.head(self.trunk(image)).view(image.shape[0], -1, 6)
         return about(self.scale * raw, self.pivot)
 
     def forward(self, image: torch.Tensor, center: torch.Tensor | None = None) -> torch.Tensor:
-        return transform_points(compose(self.local(image), self.tree), self.home)
+        return transform_points(self.transforms(image), self.home)
 
 
 class ParaDof(nn.Module):
