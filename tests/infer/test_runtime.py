@@ -115,13 +115,14 @@ def test_an_export_agrees_despite_one_output_a_pixel_off_but_not_when_it_compute
     assert not agrees(ref[:, :20], ref)
 
 
-def test_a_seq_of_two_sweeps_on_a_6d_root_para_runs_in_onnx_runtime_as_in_torch():
-    """The options that change the network's graph (seq.sweeps, root_rotation) export without falling back."""
+@pytest.mark.parametrize("para", ["root_rotation=6d", "para_root=centre"])
+def test_a_seq_of_two_sweeps_on_a_6d_root_or_centre_rooted_para_runs_in_onnx_runtime_as_in_torch(para: str):
+    """The options that change the network's graph (seq.sweeps, root_rotation, para_root) export without falling back."""
     import skeletons
     from train.config import resolve
     from train.models import Para, Seq
 
-    cfg = resolve("mouse", "seq", "tiny", ["seq.sweeps=2", "root_rotation=6d"])
+    cfg = resolve("mouse", "seq", "tiny", ["seq.sweeps=2", para])
     skel = skeletons.load("mouse")
     torch.manual_seed(2)
     model = Seq(cfg, skel, 150.0, Para(cfg, skel, 150.0))

@@ -26,6 +26,10 @@ mouse:
   # same eval, one sweep -> three: 0.25 -> 0.11 at batch 1, 0.31 -> 0.15 at batch 64 (215 and 868 FPS in RESULTS.md).
   seq: {sweeps: 3}
 fish:
+  # para's twists down the chain hung from its middle keypoint (10 hops to either end instead of 20 from the head):
+  # validation, table data, seeds 0 / 1 / 2: 2.530 / 2.657 / 2.533 mm (mean 2.573) against 2.467 / 2.729 / 2.710
+  # (2.635) from the head; the baseline 2.604 / 2.696 / 2.585 (2.628).
+  para_root: centre
   seq: {steps: 2000, patch: 0.2}  # 10 mm at 32 px: 0.31 mm/px against the global crop's 0.78
 hand:
   seq: {steps: 2000}
