@@ -24,16 +24,13 @@ def _check_last(x: torch.Tensor, size: int, name: str) -> None:
 
 
 def skew(w: torch.Tensor) -> torch.Tensor:
-    """Skew-symmetric matrix of vectors: (..., 3) -> (..., 3, 3), ``skew(w) @ v == w x v``."""
+    """Skew-symmetric matrix of vectors: (..., 3) -> (..., 3, 3), ``skew(w) @ v == w x v``.
+
+    One product with a constant 0/+-1 basis: every entry is one exact product, so the values (and
+    gradients) are those of stacking the entries, in 2 ONNX ops instead of 24 (a batch-1 seq stage
+    is small ops)."""
     _check_last(w, 3, "skew")
-    z = torch.zeros_like(w[..., 0])
-    w1, w2, w3 = w.unbind(-1)
-    rows = (
-        torch.stack([z, -w3, w2], -1),
-        torch.stack([w3, z, -w1], -1),
-        torch.stack([-w2, w1, z], -1),
-    )
-    return torch.stack(rows, -2)
+    return (w @ _constant("skew", w)).reshape(*w.shape[:-1], 3, 3)
 
 
 def hat(xi: torch.Tensor) -> torch.Tensor:
@@ -63,7 +60,8 @@ def _series(theta2: torch.Tensor, coeffs: tuple[float, ...]) -> torch.Tensor:
 _CONSTANTS = {  # name -> its values, built once per dtype and device by _constant
     "taylor": lambda: [[(-1) ** k / math.factorial(2 * k + j + 1) for k in range(6)] for j in range(3)],
     "eye3": lambda: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-    "bottom": lambda: [[0.0, 0.0, 0.0, 1.0]],  # the last row of a rigid transform
+    "bottom": lambda: [[0.0] * 4] * 3 + [[0.0, 0.0, 0.0, 1.0]],  # added to a (3, 4) block padded to (4, 4): a rigid transform
+    "skew": lambda: [[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]],  # w -> skew(w), row-major
 }
 _CACHE: dict[tuple[str, torch.dtype, torch.device], torch.Tensor] = {}
 
@@ -93,7 +91,7 @@ def _coefficients(theta2: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, tor
     series = co[:, -1].expand(*theta2.shape, 3)
     for k in range(co.shape[1] - 2, -1, -1):
         series = series * x + co[:, k]
-    return torch.where(small[..., None], series, closed).unbind(-1)
+    return torch.where(small[..., None], series, closed)[..., None, None].unbind(-3)  # each (..., 1, 1), to scale matrices
 
 
 def so3_exp(w: torch.Tensor) -> torch.Tensor:
@@ -102,7 +100,7 @@ def so3_exp(w: torch.Tensor) -> torch.Tensor:
     a, b, _ = _coefficients((w * w).sum(-1))
     k = skew(w)
     eye = torch.eye(3, dtype=w.dtype, device=w.device)
-    return eye + a[..., None, None] * k + b[..., None, None] * (k @ k)
+    return eye + a * k + b * (k @ k)
 
 
 def exp(xi: torch.Tensor) -> torch.Tensor:
@@ -120,11 +118,10 @@ def exp(xi: torch.Tensor) -> torch.Tensor:
     k = skew(w)
     k2 = k @ k
     eye = _constant("eye3", xi)
-    rot = eye + a[..., None, None] * k + b[..., None, None] * k2
-    jac = eye + b[..., None, None] * k + c[..., None, None] * k2
-    t = (jac @ nu[..., None])[..., 0]
-    top = torch.cat([rot, t[..., None]], -1)
-    return torch.cat([top, _constant("bottom", xi).expand(*top.shape[:-2], 1, 4)], -2)
+    rot = eye + a * k + b * k2
+    jac = eye + b * k + c * k2
+    top = torch.cat([rot, jac @ nu[..., None]], -1)
+    return torch.nn.functional.pad(top, (0, 0, 0, 1)) + _constant("bottom", xi)  # the last row (0, 0, 0, 1)
 
 
 def so3_log(rot: torch.Tensor) -> torch.Tensor:

@@ -87,3 +87,16 @@ def test_hat_vee_skew() -> None:
 def test_bad_shapes_raise_value_error(fn, shape) -> None:
     with pytest.raises(ValueError, match="expected shape"):
         fn(torch.zeros(shape))
+
+
+def test_skew_is_exactly_the_entrywise_matrix_with_its_gradients() -> None:
+    """skew is a product with a 0/+-1 basis (fewer ONNX ops); each entry must still be exactly +-w_i
+    or 0, and its gradient the entrywise one, so that training takes the same path bit for bit."""
+    w = (torch.randn(64, 21, 3, dtype=torch.float32, generator=torch.Generator().manual_seed(4)) * 3).requires_grad_()
+    z = torch.zeros_like(w[..., 0])
+    w1, w2, w3 = w.unbind(-1)
+    rows = [torch.stack(r, -1) for r in ((z, -w3, w2), (w3, z, -w1), (-w2, w1, z))]
+    explicit = torch.stack(rows, -2)
+    g = torch.randn(64, 21, 3, 3, generator=torch.Generator().manual_seed(5))
+    assert torch.equal(lie.skew(w), explicit)
+    assert torch.equal(torch.autograd.grad(lie.skew(w), w, g)[0], torch.autograd.grad(explicit, w, g)[0])
