@@ -32,7 +32,7 @@ import numpy as np
 
 from bench.stats import Ratio, paired_ratio
 from infer.evaluate import ERRORS
-from infer.report import has_swaps, swaps_cell
+from infer.report import has_swaps, network_fps_cells, swaps_cell
 from train.methods import METHODS, NAMES
 
 OBJECTS = ("mouse", "fish", "hand")
@@ -191,7 +191,7 @@ def object_section(obj: str, res: dict[str, Any], seq_rollins: dict[int, dict[st
         paper = PAPER[obj].get(METHODS[meth].paper or "")
         lines.append(f"| {METHODS[meth].label} | {_f(r['mean_mm'])} | {_f(r['median_mm'])} | "
                      + (f"{swaps_cell(r.get('swapped'))} | " if chain else "")
-                     + f"{full} | {r['fps_batch1']:.0f} | {r['fps_batch64']:.0f} | {'-' if pipe is None else f'{pipe:.0f}'} | {_f(paper)} |")
+                     + f"{full} | {network_fps_cells(r)} | {'-' if pipe is None else f'{pipe:.0f}'} | {_f(paper)} |")
     others = [f"{k} {v:.2f}" for k, v in PAPER[obj].items() if k not in {x.paper for x in METHODS.values()}]
     lines += ["", f"Other methods in the paper's table (real data): {', '.join(others)}.", ""]
     rel = results.name + "/" + obj

@@ -30,8 +30,15 @@ def table(results: dict[str, Any], subset: str) -> list[str]:
         pipe = ff.get("pipeline_fps_batch1")
         lines.append(f"| {METHODS[m].label} | {s['mean_mm']:.2f} | {s['median_mm']:.2f} | {s['worst_mm']:.1f} | "
                      + (f"{swaps_cell(r.get('swapped'))} | " if chain else "")
-                     + f"{_full(ff)} | {r['fps_batch1']:.0f} | {r['fps_batch64']:.0f} | {'-' if pipe is None else f'{pipe:.0f}'} |")
+                     + f"{_full(ff)} | {network_fps_cells(r)} | {'-' if pipe is None else f'{pipe:.0f}'} |")
     return lines
+
+
+def network_fps_cells(r: dict[str, Any]) -> str:
+    """A method's network FPS at batch 1 and 64 as two table cells, marked where torch ran it (its ONNX export
+    failed or did not match); results saved before ``runs_on`` was recorded are taken as ONNX Runtime's."""
+    mark = "" if r.get("runs_on", "onnxruntime") == "onnxruntime" else " (torch)"
+    return f"{r['fps_batch1']:.0f}{mark} | {r['fps_batch64']:.0f}{mark}"
 
 
 def has_swaps(methods: dict[str, dict[str, Any]]) -> bool:

@@ -30,6 +30,11 @@ BACKENDS = ("onnxruntime", "torch")
 # can move a patch by a pixel and one stage's output with it: the fish's seq once differed by 7e-4 in one
 # output, 0.05 mm; an export that computes something else differs everywhere, by far more)
 TOLERANCE, WORST = 1e-3, 1e-2
+# A batch's share of samples that may differ by more than WORST, and by how much at most. seq's patch a pixel
+# off moves a stage's subtree: on 256 test crops, 0-3 samples by 0.002-0.023 (fish and mouse seq runs of the
+# table), the others by 5e-7. That made 1 of the 3 fish seeds' evals run seq in torch (133 FPS at batch 1
+# instead of about 190). Below 20 samples none may.
+OUTLIERS, OUTLIER_WORST = 0.05, 0.1
 MAX_SHAPES = 12  # input shapes (without the batch) kept per network; others run eagerly in torch
 
 
@@ -77,12 +82,16 @@ def onnx_cache(run: Path | None) -> Path | None:
 
 
 def agrees(got: np.ndarray, ref: np.ndarray) -> bool:
-    """Whether outputs ``got`` match torch's ``ref``: the same shape, the mean difference within
-    :data:`TOLERANCE` and the largest within :data:`WORST` of the outputs' scale (at least 1)."""
+    """Whether outputs ``got`` (batch first) match torch's ``ref``, relative to the outputs' scale (at least 1):
+    the same shape, the mean difference within :data:`TOLERANCE`, and every sample's largest within
+    :data:`WORST` but for a share :data:`OUTLIERS` of the batch, which stay within :data:`OUTLIER_WORST`."""
     if got.shape != ref.shape:
         return False
     diff, scale = np.abs(got.astype(np.float64) - ref), max(1.0, float(np.abs(ref).max()))
-    return bool(diff.mean() <= TOLERANCE * scale and diff.max() <= WORST * scale)
+    per_sample = diff.reshape(len(diff), -1).max(1) if diff.ndim > 1 else diff
+    beyond = int((per_sample > WORST * scale).sum())
+    return bool(diff.mean() <= TOLERANCE * scale and beyond <= int(OUTLIERS * len(per_sample))
+                and per_sample.max() <= OUTLIER_WORST * scale)
 
 
 class Compiled:
@@ -95,6 +104,13 @@ class Compiled:
         self.sessions: dict[tuple, tuple[object, list[str]]] = {}  # (shape without batch, threads) -> session, its inputs
         self.graphs: dict[tuple, torch.jit.ScriptModule] = {}  # full input shapes -> torch graph (torch backend, fallback)
         self.fell_back = ""  # why ONNX Runtime is not used, once it was tried and failed
+
+    @property
+    def runs_on(self) -> str:
+        """What runs it, for a report beside its speed: ``onnxruntime``, or ``torch`` with why."""
+        if self.backend == "torch":
+            return "torch"
+        return f"torch ({self.fell_back})" if self.fell_back else "onnxruntime"
 
     @property
     def per_shape(self) -> bool:

@@ -70,6 +70,7 @@ def test_a_network_onnx_runtime_cannot_run_as_torch_does_runs_in_torch_after_one
     with torch.no_grad():
         np.testing.assert_allclose(got.numpy(), net(x, c).numpy(), atol=1e-6)
     assert run.fell_back and not run.sessions and len(run.graphs) == 1
+    assert run.runs_on.startswith("torch (") and Compiled(net, "onnxruntime").runs_on == "onnxruntime"
     with warnings.catch_warnings(record=True) as later:
         warnings.simplefilter("always")
         run(x, c)
@@ -113,6 +114,23 @@ def test_an_export_agrees_despite_one_output_a_pixel_off_but_not_when_it_compute
     assert not agrees(ref + 3e-3, ref)  # every output off: another computation
     assert not agrees(ref + np.where(np.arange(21) == 3, 0.5, 0)[None, :, None], ref)  # one keypoint far off
     assert not agrees(ref[:, :20], ref)
+
+
+def test_a_batch_export_agrees_with_a_few_samples_a_pixel_off_but_not_with_many_or_one_far():
+    """On 256 test crops a fish seq export moved 0-3 samples' subtrees by up to 0.02 cube units (a patch a pixel
+    off) and the rest by 5e-7; that must agree, a batch-1 example so off must not, nor many samples or one far off."""
+    rng = np.random.default_rng(1)
+    ref = rng.uniform(-1, 1, (256, 21, 3)).astype(np.float32)
+    few = ref + rng.normal(0, 5e-7, ref.shape).astype(np.float32)
+    few[[3, 90, 200], 5:] += 0.02
+    assert agrees(few, ref)
+    assert not agrees(few[3:4], ref[3:4])  # the same sample alone
+    many = ref.copy()
+    many[:40, 5:] += 0.02
+    assert not agrees(many, ref)
+    far = ref.copy()
+    far[7, 12] += 0.5
+    assert not agrees(far, ref)
 
 
 @pytest.mark.parametrize("para", ["root_rotation=6d", "para_root=centre"])
