@@ -199,14 +199,15 @@ def patch_grid(points: torch.Tensor, center: torch.Tensor, cube_mm: float, patch
     """Sampling grid (B, px, px, 2) of a square of ``patch`` x cube around normalised points (B, 3)
     in the crop of a cube centred at ``center`` (B, 3) mm (exact perspective, not weak)."""
     h = cube_mm / 2
-    cz = center[:, 2:3]  # (B, 1) columns throughout: the same arithmetic per element as scalars per sample, fewer ONNX ops
-    z = cz + h * points[:, 2:3]
-    g = (cz / h) * ((center[:, :2] + h * points[:, :2]) / z - center[:, :2] / cz)  # (B, 2) the patch centre
+    cz = center[:, 2]
+    z = cz + h * points[:, 2]
+    gx = (cz / h) * ((center[:, 0] + h * points[:, 0]) / z - center[:, 0] / cz)
+    gy = (cz / h) * ((center[:, 1] + h * points[:, 1]) / z - center[:, 1] / cz)
     a = patch * cz / z
     base = (torch.arange(px, dtype=points.dtype, device=points.device) + 0.5) * (2.0 / px) - 1  # pixel centres
-    lines = a[:, None, :] * base[:, None] + g[:, None, :]  # (B, px, 2): x of column i, y of row i (affine_grid's, opset 17)
-    x_first = torch.tensor([True, False], device=points.device)
-    return torch.where(x_first, lines[:, None, :, :], lines[:, :, None, :])
+    xs = a[:, None] * base + gx[:, None]  # (B, px), what affine_grid makes, in plain ops (ONNX opset 17)
+    ys = a[:, None] * base + gy[:, None]
+    return torch.stack([xs[:, None, :].expand(-1, px, -1), ys[:, :, None].expand(-1, -1, px)], -1)
 
 
 def adjoint_inverse(g: torch.Tensor, xi: torch.Tensor) -> torch.Tensor:
