@@ -35,6 +35,9 @@ TOLERANCE, WORST = 1e-3, 1e-2
 # table), the others by 5e-7. That made 1 of the 3 fish seeds' evals run seq in torch (133 FPS at batch 1
 # instead of about 190). Below 20 samples none may.
 OUTLIERS, OUTLIER_WORST = 0.05, 0.1
+# A batch-1 example a pixel off cannot be told from a wrong export by its numbers: the export is checked once
+# more on the example scaled by 1 + NUDGE (sampling points move a hundredth of a pixel), and a wrong one fails both.
+NUDGE = 1e-4
 MAX_SHAPES = 12  # input shapes (without the batch) kept per network; others run eagerly in torch
 
 
@@ -159,10 +162,15 @@ class Compiled:
             return f"ONNX Runtime cannot load the export ({type(e).__name__}: {str(e).splitlines()[0][:120]})"
         names = [i.name for i in sess.get_inputs()]  # the exporter drops inputs the network ignores
         got = sess.run(None, self._feed(inputs, names))[0]
-        if not agrees(got, ref):
+        if not agrees(got, ref) and not self._agrees_nudged(sess, names, inputs):
             diff = float(np.abs(got - ref).max()) if got.shape == ref.shape else float("inf")
             return f"ONNX Runtime differs from torch by {diff:.2g} on the export example"
         return sess, names
+
+    def _agrees_nudged(self, sess, names: list[str], inputs: Sequence[torch.Tensor]) -> bool:
+        """Whether the session gives torch's outputs on the example scaled by 1 + :data:`NUDGE` (see there)."""
+        nudged = [x * (1 + NUDGE) if x.is_floating_point() else x for x in inputs]
+        return agrees(sess.run(None, self._feed(nudged, names))[0], self.module(*nudged).numpy())
 
     def _cache_file(self, inputs: Sequence[torch.Tensor]) -> Path | None:
         shapes = "_".join("x".join(str(d) for d in x.shape[1:]) for x in inputs)

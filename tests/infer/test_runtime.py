@@ -77,6 +77,26 @@ def test_a_network_onnx_runtime_cannot_run_as_torch_does_runs_in_torch_after_one
     assert not later and len(run.graphs) == 1  # one warning, one graph
 
 
+def test_an_export_a_pixel_off_on_its_example_is_kept_when_it_agrees_on_the_nudged_example(monkeypatch):
+    """A check that fails on the export example alone (as a seq patch a pixel off does) is made once more on the
+    example scaled by 1 + NUDGE; an export kept so runs in ONNX Runtime, one that fails both falls back."""
+    calls = []
+
+    def first_fails(got, ref):
+        calls.append(got.shape)
+        return len(calls) > 1
+
+    monkeypatch.setattr(runtime, "agrees", first_fails)
+    run = Compiled(_Net().eval(), "onnxruntime", "the net")
+    run(torch.rand(1, 1, 16, 16), torch.rand(1, 3))
+    assert len(calls) == 2 and not run.fell_back and len(run.sessions) == 1 and run.runs_on == "onnxruntime"
+    monkeypatch.setattr(runtime, "agrees", lambda got, ref: False)
+    again = Compiled(_Net().eval(), "onnxruntime", "the net")
+    with pytest.warns(RuntimeWarning, match="running it in torch"):
+        again(torch.rand(1, 1, 16, 16), torch.rand(1, 3))
+    assert again.fell_back and not again.sessions
+
+
 def test_an_unknown_backend_is_refused():
     with pytest.raises(ValueError, match="backend 'tensorrt': expected one of"):
         Compiled(_Net(), "tensorrt")
