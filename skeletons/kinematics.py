@@ -44,30 +44,25 @@ class Tree:
                 out[p].append(n)
         return [sorted(a) for a in out]
 
+    def _breadth_first(self, root: int) -> tuple[list[int], dict[int, int], dict[int, int]]:
+        """From ``root`` over the undirected tree: nodes in visiting order, each one's parent (root: -1)
+        and its hops from the root."""
+        nbrs, order, parent, depth = self.neighbours(), [root], {root: -1}, {root: 0}
+        for n in order:
+            for m in nbrs[n]:
+                if m not in parent:
+                    parent[m], depth[m] = n, depth[n] + 1
+                    order.append(m)
+        return order, parent, depth
+
     def centre(self) -> int:
         """The node whose farthest node is fewest hops away (the first such): a chain's middle."""
-        nbrs = self.neighbours()
-
-        def eccentricity(root: int) -> int:
-            depth, todo = {root: 0}, [root]
-            for n in todo:
-                for m in nbrs[n]:
-                    if m not in depth:
-                        depth[m] = depth[n] + 1
-                        todo.append(m)
-            return max(depth.values())
-
-        return min(range(len(self.parents)), key=eccentricity)
+        return min(range(len(self.parents)), key=lambda n: max(self._breadth_first(n)[2].values()))
 
     def rerooted(self, root: int) -> tuple[Tree, tuple[int, ...]]:
         """The same undirected tree hung from ``root``: (the tree over the new order, order), where
         new node i is old node ``order[i]``, breadth first from the root (parents before children)."""
-        nbrs, order, parent = self.neighbours(), [root], {root: -1}
-        for n in order:
-            for m in nbrs[n]:
-                if m not in parent:
-                    parent[m] = n
-                    order.append(m)
+        order, parent, _ = self._breadth_first(root)
         if len(order) != len(self.parents):
             raise ValueError(f"rerooted: node {root} reaches {len(order)} of {len(self.parents)} nodes (a forest)")
         index = {n: i for i, n in enumerate(order)}

@@ -121,6 +121,8 @@ class Para(nn.Module):
         # the twist tree's node i is keypoint order[i]; keypoint t is node unorder[t]. Derived, so not saved
         self.register_buffer("unorder", torch.argsort(torch.tensor(order)), persistent=False)
         self.register_buffer("pivot", pivots(self.twist_tree, self.home[list(order)]))
+        self.up = [max(p, 0) for p in self.tree.parents]  # each keypoint's parent (a root: itself, masked below)
+        self.register_buffer("is_root", torch.tensor([p < 0 for p in self.tree.parents])[:, None, None], persistent=False)
         scale = torch.full((skel.num_keypoints, 6), cfg.twist_scale)
         scale[0, :3] = cfg.root_rotation_scale
         self.register_buffer("scale", scale)
@@ -147,9 +149,7 @@ class Para(nn.Module):
         if not self.rerooted:
             return self.twist_local(image)
         g = self.transforms(image)
-        parents = self.tree.parents
-        up = inverse(g[:, [max(p, 0) for p in parents]]) @ g
-        return torch.where(torch.tensor([p < 0 for p in parents], device=g.device)[:, None, None], g, up)
+        return torch.where(self.is_root, g, inverse(g[:, self.up]) @ g)
 
     def twists(self, image: torch.Tensor) -> torch.Tensor:
         """(B, 1, R, R) -> (B, T, 6), about the origin of the home frame: the logarithms of :meth:`local`
