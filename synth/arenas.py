@@ -29,6 +29,7 @@ FAMILY = {**{k: "rodent" for k in RODENT}, **{k: "fish" for k in FISH}, **{k: "h
 # Per-sample label codes (uint8): ``status`` of the object in the frame, ``camera`` that recorded it.
 STATUS = {"ok": 0, "absent": 1, "partial": 2, "touching": 3}
 CAMERA_CODES = ("sidecar", *CAMERAS)
+CROSS_TOL = 0.002  # metres a body may sink into a wall's face (its mesh against a wall it touches)
 
 
 # --- unit-shape matrices ---------------------------------------------------------------------------
@@ -171,6 +172,20 @@ class TopArena:
     def inside(self, xy: np.ndarray, tol: float = 0.0) -> bool:
         """Whether ``xy`` lies within ``tol`` metres of a free region."""
         return any(r.distance(xy) <= tol for r in self.regions)
+
+    def crossing(self, points: np.ndarray, tol: float = CROSS_TOL) -> bool:
+        """Whether any of ``points`` (N, 3), below the wall tops, lies more than ``tol`` metres beyond
+        a wall's inner face, within the wall's length: a body through a wall, or hanging from an arm
+        into the void beyond it. Arenas' walls face their inside, so a point in one maze arm never
+        falls within the length of another arm's walls."""
+        if not len(self.walls) or not len(points):
+            return False
+        a, b = self.walls[:, 0], self.walls[:, 1]  # (W, 2)
+        d = b - a
+        t = ((points[:, None, :2] - a) * d).sum(-1) / (d * d).sum(-1)  # (N, W)
+        inward = ((points[:, None, :2] - a) * self.normals).sum(-1)
+        below = points[:, 2:3] < self.heights[None, :]
+        return bool(np.any(below & (t > 0) & (t < 1) & (inward < -tol)))
 
     def wall_distance(self, points: np.ndarray) -> float:
         """Least distance (m) from points (N, 3) below the wall tops to the walls' inner faces."""

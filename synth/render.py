@@ -26,6 +26,7 @@ from synth.scene import DepthScene
 from synth.settings import SynthSettings
 
 DRAW_BLOCK = 64  # candidates drawn (posed in one FK batch, rendered in one batch of views) at a time
+PLACE_TRIES = 20  # draws of a body through a wall made again before the candidate is given up (mazes: about half cross)
 NEAR, FAR = 0.05, 20.0  # metres: the rasteriser's clip planes; the sensor's range is the noise model's
 LEGACY = ("none", "cage", "tank", "arm")
 
@@ -269,8 +270,7 @@ class SampleMaker:
 
     def pan(self, rng: np.random.Generator, f: Frame) -> Frame:
         """Move everything parallel to the image plane so the object sits across a frame edge."""
-        spread = 2 * f.sensor.k.fx * self.reach * (f.posed.draw.scale if f.posed else 1.0) / f.center[2]
-        d = pan_to_edge(rng, f.sensor.k, f.center, spread)
+        d = pan_to_edge(rng, f.sensor.k, f.posed.keypoints if f.posed is not None else f.center[None])
         m = np.eye(4)
         m[:3, 3] = d
         water = None if f.water is None else (f.water[0], f.water[1] @ np.linalg.inv(m))
@@ -286,15 +286,29 @@ class SampleMaker:
         draw = sample_draw(rng, self.skel, self.s, sensor.k)
         return (None if status == STATUS["absent"] else draw), (draw, None, -1, 0.0)
 
+    def through_wall(self, ctx: TopContext, verts: np.ndarray) -> bool:
+        """Whether a settled body's trunk (its tail left out) passes through a wall of the arena, or
+        hangs beyond one: in a maze arm as narrow as the mouse is long, a pose drawn at random does so
+        more often than not (more than half the draws in plus and Y mazes)."""
+        return ctx.arena.crossing((verts[self.trunk] - ctx.cam[:3, 3]) @ ctx.cam[:3, :3])
+
     def finish(self, rng: np.random.Generator, sensor: Sensor, arena: TopArena | str | None, status: int,
-               p: Posed | None, extra: tuple) -> Frame:
+               p: Posed | None, extra: tuple) -> Frame | None:
         """The frame of a posed candidate (or of none when absent): background around it, panned
-        across an edge when ``partial``."""
+        across an edge when ``partial``. A body through a wall (:meth:`through_wall`) is drawn again
+        (pose, place, heading and camera), up to :data:`PLACE_TRIES` times, then given up (None)."""
         draw, ctx, wall, rear = extra
         if isinstance(arena, TopArena):
             verts = None
             if p is not None:
                 p, verts = self.settle(rng, p, ctx, wall, rear=rear)
+                for _ in range(PLACE_TRIES):  # drawn again with the same status: its share of frames stays as set
+                    if not self.through_wall(ctx, verts):
+                        break
+                    draw, ctx, wall, rear = self.top_draw(rng, sensor, arena, status, sample_shape(rng, self.skel, self.s))
+                    p, verts = self.settle(rng, self.pose([draw])[0], ctx, wall, rear=rear)
+                else:
+                    return None
             center = p.draw.target if p is not None else draw.target
             f = self.frame_top(rng, sensor, ctx, p, verts, status, center)
         else:
@@ -462,7 +476,9 @@ class SampleMaker:
                 p = next(posed) if draw is not None else None
                 if p is not None and not self._plausible(p, sensor.k, status):
                     continue
-                frames.append(self.finish(rng, sensor, ar, status, p, extra))
+                f = self.finish(rng, sensor, ar, status, p, extra)
+                if f is not None:
+                    frames.append(f)
             for f, r in zip(frames, self.render(frames, full) if frames else [], strict=True):
                 tried += 1
                 sample = self.label(rng, f, r, strict=True)

@@ -11,7 +11,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from skeletons import Skeleton
-from synth.camera import Intrinsics
+from synth.camera import Intrinsics, project
 from synth.settings import Placement, PosePrior, SynthSettings
 
 # Camera-from-object rotation at zero angles: object +x -> image right, +y -> image up,
@@ -135,17 +135,24 @@ def snap_along(vertices: np.ndarray, point: np.ndarray, normal: np.ndarray, gap:
     return (gap - float(((vertices - point) @ normal).min())) * normal
 
 
-def pan_to_edge(rng: np.random.Generator, k: Intrinsics, point: np.ndarray, spread_px: float) -> np.ndarray:
-    """A shift (3,) parallel to the image plane that moves the camera-frame ``point`` to within
-    ``spread_px`` of a random frame edge (either side of it): the object is partly out of view."""
-    u, v = k.fx * point[0] / point[2] + k.cx, k.fy * point[1] / point[2] + k.cy
+def pan_to_edge(rng: np.random.Generator, k: Intrinsics, points: np.ndarray) -> np.ndarray:
+    """A shift (3,) parallel to the image plane that puts a random frame edge across the camera-frame
+    ``points`` (N, 3), the object's keypoints: the edge falls between their pixels (within the middle
+    80% of their spread), so some leave the view and some stay, and every frame drawn as partly out
+    of view is one. Shifting the object's centre to near an edge instead left all of its keypoints
+    outside in about four draws of five, which were then drawn again, leaving such frames at a
+    third to a half of the share asked for."""
+    uv = project(k, points)
     edge = int(rng.integers(4))
-    at = rng.uniform(-0.5, 0.5) * spread_px
-    if edge < 2:
-        du, dv = ((at - u) if edge == 0 else (k.width - 1 - at - u)), 0.0
-    else:
-        du, dv = 0.0, ((at - v) if edge == 2 else (k.height - 1 - at - v))
-    return np.array([du * point[2] / k.fx, dv * point[2] / k.fy, 0.0])
+    axis = edge // 2  # 0: left/right (u), 1: top/bottom (v)
+    lo, hi = float(uv[:, axis].min()), float(uv[:, axis].max())
+    cut = lo + (hi - lo) * rng.uniform(0.1, 0.9)
+    size = (k.width, k.height)[axis]
+    delta_px = (-0.5 - cut) if edge % 2 == 0 else (size - 0.5 - cut)
+    z = float(np.mean(points[:, 2]))
+    d = np.zeros(3)
+    d[axis] = delta_px * z / (k.fx, k.fy)[axis]
+    return d
 
 
 def link_offset_scale(skel: Skeleton, scale: np.ndarray, bones: np.ndarray) -> np.ndarray:

@@ -104,6 +104,20 @@ def test_statuses_are_labelled_and_match_the_geometry() -> None:
         assert s["visible"].any() and s["present"] == 1
 
 
+def test_frames_asked_partly_out_of_view_keep_their_share() -> None:
+    """frames.partial is the share of such frames in the split, within two binomial sd: each frame
+    drawn so is panned across an edge that cuts its keypoints (its labels: some keypoints outside)."""
+    maker = _maker("mouse", "frames.partial=0.4", "frames.touching=0.0", "arena.kinds=[open_square, open_round, home_cage]")
+    samples = maker.samples(shard_rng(0, "share", 0), 50)
+    share = np.mean([int(s["status"]) == STATUS["partial"] for s in samples])
+    assert abs(share - 0.4) <= 2 * np.sqrt(0.4 * 0.6 / 50), share
+    for s in samples:
+        k = Intrinsics.from_array(s["frame_intrinsics"])
+        uv = s["uv_frame"]
+        outside = (uv < -0.5).any(1) | (uv[:, 0] > k.width - 0.5) | (uv[:, 1] > k.height - 0.5)
+        assert outside.any() == (int(s["status"]) == STATUS["partial"]) and not outside.all()
+
+
 def test_touching_puts_the_object_against_a_wall() -> None:
     maker = _maker("mouse", "arena.kinds=[open_square, operant]")
     rng = shard_rng(0, "touch", 0)
@@ -148,3 +162,72 @@ def test_training_crops_are_crops_of_the_full_frame() -> None:
                            np.ones((3, 3))) > 0
         same = np.abs(r["crop"] - cut) < 1e-3
         assert same[~edges].mean() > 0.99 and (r["crop"] > 0).mean() > 0.9  # the arena fills the crop
+
+
+def _in_box(m: np.ndarray, rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray, n: int) -> np.ndarray:
+    """``n`` points (n, 3) of a unit-shape box matrix ``m`` (4, 4), drawn within [lo, hi] of its unit cube."""
+    unit = rng.uniform(lo, hi, (n, 3))
+    return unit @ m[:3, :3].T + m[:3, 3]
+
+
+@pytest.mark.parametrize("kind", ["plus_maze", "y_maze", "open_square", "operant"])
+def test_a_point_inside_a_wall_crosses_it_and_one_on_the_floor_does_not(kind: str) -> None:
+    """The oracle is the arena's own boxes, as they are drawn: points in the outer half of a wall's
+    box (away from its ends, below its top) cross; points on an arm's or the arena's floor do not."""
+    rng = np.random.default_rng(5)
+    r = Rodent(open_arms=0.0, wall_thickness=(0.008, 0.02))
+    arena = arenas.top_arena(rng, kind, r, settings_for(skeletons.load("fish")).arena.tank, 0.09)
+    boxes = arena.shapes["box"]
+    tops = np.array([m[2, 3] + abs(m[2, 2]) / 2 for m in boxes])
+    walls = [m for m, top in zip(boxes, tops, strict=True) if top > 0.05]  # floors lie at or below z = 0
+    assert len(walls) >= len(arena.walls)
+    outer = []
+    for m in walls[: len(arena.walls)]:  # within the face's length: a box is its face plus a thickness at each end
+        (length, thick), along = np.linalg.norm(m[:3, :2], axis=0), 0.0
+        along = 0.45 * (length - 2 * thick) / length
+        outer.append(_in_box(m, rng, [-along, -0.5, -0.4], [along, -0.05, 0.4], 50))
+    outer = np.concatenate(outer)
+    outer = outer[outer[:, 2] > 0.0]
+    assert len(outer) > 100 and all(arena.crossing(p[None]) for p in outer)
+    for _ in range(200):
+        xy, _ = arenas.sample_spot(rng, arena)
+        assert not arena.crossing(np.array([[*xy, 0.01]])), (kind, xy)
+    assert not arena.crossing(np.array([[*arena.walls[0].mean(0), 0.5]]))  # above a wall's top: over it, not through
+
+
+def _inside_walls(arena: arenas.TopArena, pts: np.ndarray, margin: float) -> np.ndarray:
+    """Which points (N, 3) lie inside a wall's box along its face's length (the box runs a thickness
+    past each end of it), deeper than ``margin`` metres from its faces."""
+    inside = np.zeros(len(pts), bool)
+    for m in arena.shapes["box"]:
+        if m[2, 3] + abs(m[2, 2]) / 2 <= 0.05:  # floors
+            continue
+        size = np.linalg.norm(m[:3, :3], axis=0)
+        local = (pts - m[:3, 3]) @ (m[:3, :3] / size)  # box axes, metres
+        half = np.array([size[0] / 2 - size[1], size[1] / 2, size[2] / 2])  # along its face: the face's length
+        inside |= np.all(np.abs(local) < half - margin, 1)
+    return inside
+
+
+def test_no_body_passes_through_a_maze_wall() -> None:
+    """Single frames in narrow maze arms: a drawn pose whose trunk lies inside a wall's box (the
+    oracle: the boxes as drawn) is drawn again, and such draws are common enough to need it."""
+    maker = _maker("mouse", "arena.kinds=[y_maze, plus_maze]")
+    rng = shard_rng(0, "maze", 0)
+    first_through = 0
+    for i in range(40):
+        arena = maker.new_arena(rng)
+        status = STATUS["touching"] if i % 4 == 0 else STATUS["ok"]
+        draw, extra = maker.compose(rng, maker.sensors[0], arena, status)
+        p = maker.pose([draw])[0]
+        state = rng.bit_generator.state
+        _, verts = maker.settle(rng, p, extra[1], extra[2], rear=extra[3])
+        rng.bit_generator.state = state  # finish settles it again, the same way
+        cam = extra[1].cam
+        first_through += bool(_inside_walls(arena, (verts[maker.trunk] - cam[:3, 3]) @ cam[:3, :3], 0.002).any())
+        frame = maker.finish(rng, maker.sensors[0], arena, status, p, extra)
+        assert frame is not None and frame.status == status
+        cam = frame.shapes["box"][0] @ np.linalg.inv(arena.shapes["box"][0])  # camera <- arena, as the frame drew it
+        trunk = (frame.vertices[maker.trunk] - cam[:3, 3]) @ cam[:3, :3]
+        assert not _inside_walls(arena, trunk, 0.002).any(), f"draw {i}: a trunk inside a wall"
+    assert first_through >= 6, first_through
