@@ -180,11 +180,17 @@ class TopArena:
         falls within the length of another arm's walls."""
         if not len(self.walls) or not len(points):
             return False
-        a, b = self.walls[:, 0], self.walls[:, 1]  # (W, 2)
+        xy = points[:, :2]
+        c = xy.mean(0)
+        radius = float(np.sqrt(((xy - c) ** 2).sum(1).max()))
+        near = ((c - self.walls[:, 0]) * self.normals).sum(1) < radius - tol  # the others face every point from inside
+        if not near.any():
+            return False
+        a, b, n = self.walls[near, 0], self.walls[near, 1], self.normals[near]  # (W, 2)
         d = b - a
-        t = ((points[:, None, :2] - a) * d).sum(-1) / (d * d).sum(-1)  # (N, W)
-        inward = ((points[:, None, :2] - a) * self.normals).sum(-1)
-        below = points[:, 2:3] < self.heights[None, :]
+        t = ((xy[:, None] - a) * d).sum(-1) / (d * d).sum(-1)  # (N, W)
+        inward = ((xy[:, None] - a) * n).sum(-1)
+        below = points[:, 2:3] < self.heights[near][None, :]
         return bool(np.any(below & (t > 0) & (t < 1) & (inward < -tol)))
 
     def wall_distance(self, points: np.ndarray) -> float:
