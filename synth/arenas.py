@@ -188,10 +188,10 @@ class TopArena:
             return False
         a, b, n = self.walls[near, 0], self.walls[near, 1], self.normals[near]  # (W, 2)
         d = b - a
-        t = ((xy[:, None] - a) * d).sum(-1) / (d * d).sum(-1)  # (N, W)
-        inward = ((xy[:, None] - a) * n).sum(-1)
+        along = xy @ d.T - (a * d).sum(1)  # (N, W): t times |d|^2
+        inward = xy @ n.T - (a * n).sum(1)
         below = points[:, 2:3] < self.heights[near][None, :]
-        return bool(np.any(below & (t > 0) & (t < 1) & (inward < -tol)))
+        return bool(np.any(below & (along > 0) & (along < (d * d).sum(1)) & (inward < -tol)))
 
     def wall_distance(self, points: np.ndarray) -> float:
         """Least distance (m) from points (N, 3) below the wall tops to the walls' inner faces."""
@@ -306,13 +306,16 @@ def maze(rng: np.random.Generator, r: Rodent, reach: float, arms: int) -> TopAre
     shapes: Shapes = {"box": [], "cylinder": [rod([0, 0, -thick], [0, 0, 0], w / math.sqrt(3) if arms == 3 else w / 2)]}
     if arms == 4:
         shapes["box"].append(box([0, 0, -thick / 2], [w, w, thick], yaw))
-    segs, normals, regions = [], [], [Region((0.0, 0.0), 0.0, (w / 2, w / 2))]
+    # the junction: a mouse there heads along an arm, within a quarter arm width of the centre (drawn
+    # anywhere in the centre square at any heading, its body crossed a wall in nearly every draw, and the
+    # square drew 37-44% of them)
+    segs, normals, regions = [], [], [Region((0.0, 0.0), float(yaw), (w / 4, w / 4), aligned=True)]
     for i, (u, v) in enumerate(_arms(angles)):
         mid = u * (length / 2)
         shapes["box"].append(box([*mid, -thick / 2], [length, w, thick], angles[i]))
         walled = not (open_pair and i % 2 == 0)
-        regions.append(Region(tuple(u * (start + length / 2)), float(angles[i]),
-                              (max(length / 2 - 0.5 * reach, 0.01), max(w / 2 - 0.25 * reach, 0.0)), aligned=True))
+        regions.append(Region(tuple(u * (start + length) / 2), float(angles[i]),  # the arm's floor beyond the junction
+                              (max((length - start) / 2 - 0.5 * reach, 0.01), max(w / 2 - 0.25 * reach, 0.0)), aligned=True))
         if walled:
             right = np.array([u * start - v * w / 2, u * length - v * w / 2])  # inside on the left of each
             end = np.array([u * length - v * w / 2, u * length + v * w / 2])
