@@ -328,15 +328,27 @@ def _f(x: float | None, nd: int = 2) -> str:
 def _ff_cells(ff: dict[str, Any], crop_mm: float) -> str:
     ratio = None if ff.get("mean_mm_found") is None else ff["mean_mm_found"] / crop_mm
     found = f"{100 * ff['found_rate']:.1f}% ({ff['found']}/{ff['frames_with_object']})"
-    return (f"{found} | {ff['false_positives']}/{ff['frames_without_object']} | {_f(ff.get('mean_mm_found'))} | {_f(ratio)} | "
-            f"{_f(ff.get('pipeline_fps_batch1'), 0)}")
+    return (f"{found} | {_status_cell(ff)} | {ff['false_positives']}/{ff['frames_without_object']} | {_f(ff.get('mean_mm_found'))} | "
+            f"{_f(ratio)} | {_f(ff.get('pipeline_fps_batch1'), 0)}")
+
+
+STATUS_LABELS = (("ok", "in view"), ("touching", "touching a wall"), ("partial", "partly out of view"))
+
+
+def _status_cell(ff: dict[str, Any]) -> str:
+    """Found of frames per status (in view, touching a wall, partly out of view), or - where not recorded."""
+    by = ff.get("by_status")
+    if not by:
+        return "-"
+    return ", ".join(f"{label} {by[s][0]}/{by[s][1]}" for s, label in STATUS_LABELS if s in by)
 
 
 def full_frame_table(all_res: dict[str, dict[str, Any]], key: str) -> list[str]:
     """One row per object, method and background: found rate, false positives, mean over found frames
     beside the crop mean, their ratio (target <= 1.15 for seq) and the pipeline's FPS at batch 1."""
     lines = ["| object | method | crop mean (mm) | detection | background | found (of frames with the object) | "
-             "reported in empty frames | mean over found (mm) | / crop mean | pipeline FPS b=1 |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "found by status | reported in empty frames | mean over found (mm) | / crop mean | pipeline FPS b=1 |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for obj, res in all_res.items():
         for method in ("para", "seq"):
             entry = res.get(method, {})

@@ -20,10 +20,12 @@ import numpy as np
 
 from infer.detect import Detection, build_background
 from infer.estimator import Estimate, PoseEstimator
+from synth.arenas import STATUS
 from synth.camera import Intrinsics
 from synth.shards import Split
 
 MODES = ("none", "sample", "sequence")  # where a background comes from
+STATUS_NAME = {v: k for k, v in STATUS.items()}  # a sample's status code -> ok, absent, partial, touching
 MIN_EMPTY = 3  # a sequence's frames without the object make its background when it has this many
 
 
@@ -68,8 +70,15 @@ def summarise(records: list[dict[str, Any]], cube_mm: float, min_confidence: flo
     """Found rate, false positives, errors over found frames (never one without the others)."""
     with_obj = [r for r in records if r["present"]]
     without = [r for r in records if not r["present"]]
-    found = [r for r in with_obj if r["found"] and r["confidence"] >= min_confidence]
+    reported = [r["found"] and r["confidence"] >= min_confidence for r in records]
+    found = [r for r, rep in zip(records, reported, strict=True) if rep and r["present"]]
     errs = np.array([r["error_mm"] for r in found])
+    by_status: dict[str, list[int]] = {}  # status -> [found, frames]: where the misses are
+    for r, rep in zip(records, reported, strict=True):
+        if r["present"]:
+            tally = by_status.setdefault(r.get("status", "ok"), [0, 0])
+            tally[0] += rep
+            tally[1] += 1
     return {
         "frames_with_object": len(with_obj), "found": len(found), "found_rate": len(found) / max(len(with_obj), 1),
         "mean_mm_found": float(errs.mean()) if len(errs) else None,
@@ -78,6 +87,7 @@ def summarise(records: list[dict[str, Any]], cube_mm: float, min_confidence: flo
         "frames_without_object": len(without),
         "false_positives": int(sum(r["found"] and r["confidence"] >= min_confidence for r in without)),
         "min_confidence": min_confidence,
+        "by_status": by_status,
         "pipeline_fps_batch1": len(records) / max(sum(r["seconds"] for r in records), 1e-9),
         "pipeline_ms_median": 1000 * float(np.median([r["seconds"] for r in records])) if records else None,
     }
@@ -89,7 +99,7 @@ def _record(est: PoseEstimator, s: dict[str, np.ndarray], k: Intrinsics, bg: np.
     seconds = time.perf_counter() - t0
     present = bool(s["present"]) if "present" in s else True
     rec = {"present": present, "found": e.found, "confidence": e.confidence, "seconds": seconds, "reason": e.reason,
-           "error_mm": None, "centre_error_mm": None}
+           "error_mm": None, "centre_error_mm": None, "status": STATUS_NAME.get(int(s.get("status", 0)), "ok")}
     if e.found and present:
         truth = s["keypoints"][keypoints]
         rec["error_mm"] = float(np.linalg.norm(e.keypoints[keypoints] - truth, axis=-1).mean())

@@ -1,0 +1,21 @@
+"""Full-frame figures: the found rate split by the frames' status, counted by hand."""
+
+from __future__ import annotations
+
+from bench.fullframe import _status_cell
+from infer.fullframe_eval import summarise
+
+
+def _rec(status: str, found: bool, present: bool = True, conf: float = 1.0) -> dict:
+    return {"present": present, "found": found, "confidence": conf, "seconds": 0.01, "status": status,
+            "error_mm": 5.0 if found and present else None, "centre_error_mm": 4.0 if found and present else None}
+
+
+def test_found_by_status_counts_the_frames_with_the_object_of_each_status() -> None:
+    recs = [_rec("ok", True), _rec("ok", True), _rec("ok", False), _rec("touching", True), _rec("touching", False),
+            _rec("partial", False), _rec("absent", True, present=False), _rec("ok", True, conf=0.2)]
+    s = summarise(recs, 150.0, min_confidence=0.5)  # the last is found with too little confidence: a miss
+    assert s["by_status"] == {"ok": [2, 4], "touching": [1, 2], "partial": [0, 1]}
+    assert s["found"] == 3 and s["frames_with_object"] == 7 and s["false_positives"] == 1
+    assert _status_cell(s) == "in view 2/4, touching a wall 1/2, partly out of view 0/1"
+    assert _status_cell({"found": 1}) == "-"  # figures measured before statuses were recorded
