@@ -40,11 +40,7 @@ DETECT_FRAMES = {"mouse": (2000, 300, 11), "fish": (1500, 200, 21), "hand": (150
 # 2000 steps at width 16, 0 of 73 reported in empty frames with either)
 VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
 # which verifier runs RESULTS.md's figures come from, where one predates the code that mines its proposals
-VERIFIER_RUNS = ("The fish's verifier was trained again at `b31910a` (a proposal whose cube has no points in the floor band "
-                 "is kept at its own centre; mined so, its detect_val found rate went from 107 to 116 of 150). The mouse's and "
-                 "the hand's are those trained before it (the hand's front view never drops one); the mouse's trained again at "
-                 "`b31910a` chose a threshold of 0.64 instead of 0.98 on detect_val and reported 1 of test_full's 14 empty frames, "
-                 "so the earlier one stays.")
+VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh at the commit its figures name.")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
@@ -442,7 +438,8 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
     lines = [BEGIN, "## Full frames and tracking", "",
              f"Made by `make bench-fullframe` (`python -m bench.fullframe`), {measured}, on this machine's 2 cores. "
              "Data: `synth all --size small` per object (arenas, "
-             "cameras, 10% empty frames, 10% partly out of view in test_full; the mouse trained without mazes), para and seq of the "
+             "cameras, 10% empty frames, 10% partly out of view in test_full, an edge of the frame cutting their keypoints; no body "
+             "through a wall: a draw whose trunk crosses one is drawn again; the mouse trained without mazes), para and seq of the "
              "fast preset without the roll-in ablation (mouse: para 6000 steps, seq 1000 per stage; fish and hand, to fit the session's "
              "CPU time: `--para-steps 3000 --seq-steps 500`). Detection: *geometric* is `infer.detect` alone; *proposals + verifier* "
              "is `infer.verify`: the learned centre detector (`train.detector`, 6000 steps on the `detect_train` full frames, 20% "
@@ -454,7 +451,8 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "alone; the tracker runs the whole network. "
              f"{recentring_sentence(all_res)}The networks run through ONNX Runtime (`infer.runtime`). {VERIFIER_RUNS} "
              "Errors over the report's keypoint set (NYU-14 for the hand). A mean over found frames always stands beside the found "
-             "rate; pipeline FPS is the whole of `PoseEstimator.estimate` at batch 1 (detection, crops, network, re-centring, "
+             "rate, and *found by status* splits the frames with the object into those wholly in view, touching a wall and partly "
+             "out of view; pipeline FPS is the whole of `PoseEstimator.estimate` at batch 1 (detection, crops, network, re-centring, "
              "confidence).", *([""] + [" ".join(again)] if again else []), "",
              "### Full frames through detection (test_full: a new arena and camera pose per frame)", "",
              *full_frame_table(all_res, "full_frames"), "",
