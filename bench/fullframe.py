@@ -40,7 +40,8 @@ DETECT_FRAMES = {"mouse": (2000, 300, 11), "fish": (1500, 200, 21), "hand": (150
 # 2000 steps at width 16, 0 of 73 reported in empty frames with either)
 VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
 # which verifier runs RESULTS.md's figures come from, where one predates the code that mines its proposals
-VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh at the commit its figures name.")
+VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures (each step's commit "
+                 "is in `results/fullframe/steps.json`; the hand's at `57bae12`, measured again at the commit named above).")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
@@ -328,11 +329,11 @@ def _ff_cells(ff: dict[str, Any], crop_mm: float) -> str:
             f"{_f(ratio)} | {_f(ff.get('pipeline_fps_batch1'), 0)}")
 
 
-STATUS_LABELS = (("ok", "in view"), ("touching", "touching a wall"), ("partial", "partly out of view"))
+STATUS_LABELS = (("ok", "in view"), ("touching", "touching"), ("partial", "partly out of view"))  # touching: a wall, the desk
 
 
 def _status_cell(ff: dict[str, Any]) -> str:
-    """Found of frames per status (in view, touching a wall, partly out of view), or - where not recorded."""
+    """Found of frames per status (in view, touching a wall or the hand's desk, partly out of view), or - where not recorded."""
     by = ff.get("by_status")
     if not by:
         return "-"
@@ -451,9 +452,9 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "alone; the tracker runs the whole network. "
              f"{recentring_sentence(all_res)}The networks run through ONNX Runtime (`infer.runtime`). {VERIFIER_RUNS} "
              "Errors over the report's keypoint set (NYU-14 for the hand). A mean over found frames always stands beside the found "
-             "rate, and *found by status* splits the frames with the object into those wholly in view, touching a wall and partly "
-             "out of view; pipeline FPS is the whole of `PoseEstimator.estimate` at batch 1 (detection, crops, network, re-centring, "
-             "confidence).", *([""] + [" ".join(again)] if again else []), "",
+             "rate, and *found by status* splits the frames with the object into those wholly in view, touching (a wall; the hand: "
+             "the desk or a held object) and partly out of view; pipeline FPS is the whole of `PoseEstimator.estimate` at batch 1 "
+             "(detection, crops, network, re-centring, confidence).", *([""] + [" ".join(again)] if again else []), "",
              "### Full frames through detection (test_full: a new arena and camera pose per frame)", "",
              *full_frame_table(all_res, "full_frames"), "",
              "### Frames of recordings, one at a time, without and with the recording's background (sequences split)", "",

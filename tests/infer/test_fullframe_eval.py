@@ -17,5 +17,5 @@ def test_found_by_status_counts_the_frames_with_the_object_of_each_status() -> N
     s = summarise(recs, 150.0, min_confidence=0.5)  # the last is found with too little confidence: a miss
     assert s["by_status"] == {"ok": [2, 4], "touching": [1, 2], "partial": [0, 1]}
     assert s["found"] == 3 and s["frames_with_object"] == 7 and s["false_positives"] == 1
-    assert _status_cell(s) == "in view 2/4, touching a wall 1/2, partly out of view 0/1"
+    assert _status_cell(s) == "in view 2/4, touching 1/2, partly out of view 0/1"
     assert _status_cell({"found": 1}) == "-"  # figures measured before statuses were recorded
