@@ -39,7 +39,7 @@ DETECT_FRAMES = {"mouse": (2000, 300, 11), "fish": (1500, 200, 21), "hand": (150
 # the verifier's training: the mouse's wider and longer (on detect_val: 199 of 227 found against 194 with
 # 2000 steps at width 16, 0 of 73 reported in empty frames with either)
 VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
-# which verifier runs RESULTS.md's figures come from, where one predates the code that mines its proposals
+# where RESULTS.md's runs come from (data, pose runs, detector, verifier)
 VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures (each step's commit "
                  "is in `results/fullframe/steps.json`; the hand's at `57bae12`, measured again at the commit named above).")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them

@@ -20,12 +20,11 @@ import numpy as np
 
 from infer.detect import Detection, build_background
 from infer.estimator import Estimate, PoseEstimator
-from synth.arenas import STATUS
+from synth.arenas import STATUS_NAME
 from synth.camera import Intrinsics
 from synth.shards import Split
 
 MODES = ("none", "sample", "sequence")  # where a background comes from
-STATUS_NAME = {v: k for k, v in STATUS.items()}  # a sample's status code -> ok, absent, partial, touching
 MIN_EMPTY = 3  # a sequence's frames without the object make its background when it has this many
 
 
@@ -79,13 +78,14 @@ def summarise(records: list[dict[str, Any]], cube_mm: float, min_confidence: flo
             tally = by_status.setdefault(r.get("status", "ok"), [0, 0])
             tally[0] += rep
             tally[1] += 1
+    false_positives = sum(rep for r, rep in zip(records, reported, strict=True) if not r["present"])
     return {
         "frames_with_object": len(with_obj), "found": len(found), "found_rate": len(found) / max(len(with_obj), 1),
         "mean_mm_found": float(errs.mean()) if len(errs) else None,
         "median_mm_found": float(np.median(errs)) if len(errs) else None,
         "wrong_object": int(sum(r["centre_error_mm"] > cube_mm / 2 for r in found)),  # found, but the crop missed it
         "frames_without_object": len(without),
-        "false_positives": int(sum(r["found"] and r["confidence"] >= min_confidence for r in without)),
+        "false_positives": int(false_positives),
         "min_confidence": min_confidence,
         "by_status": by_status,
         "pipeline_fps_batch1": len(records) / max(sum(r["seconds"] for r in records), 1e-9),

@@ -28,6 +28,7 @@ KINDS = RODENT + FISH + HAND  # the uint8 ``arena`` label of a sample indexes th
 FAMILY = {**{k: "rodent" for k in RODENT}, **{k: "fish" for k in FISH}, **{k: "hand" for k in HAND}}
 # Per-sample label codes (uint8): ``status`` of the object in the frame, ``camera`` that recorded it.
 STATUS = {"ok": 0, "absent": 1, "partial": 2, "touching": 3}
+STATUS_NAME = {v: k for k, v in STATUS.items()}  # a sample's status code -> its name
 CAMERA_CODES = ("sidecar", *CAMERAS)
 CROSS_TOL = 0.002  # metres a body may sink into a wall's face (its mesh against a wall it touches)
 

@@ -10,12 +10,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from synth.arenas import CAMERA_CODES, KINDS, STATUS
+from synth.arenas import CAMERA_CODES, KINDS, STATUS_NAME
 from synth.shards import Split
 
 TILE = 192
 FULL_TILE = 320  # width of a full frame's tile
-STATUS_NAME = {v: k for k, v in STATUS.items()}
 
 
 def depth_to_colour(depth_mm: np.ndarray, center_mm: float, span_mm: float) -> np.ndarray:

@@ -183,7 +183,7 @@ def test_a_point_inside_a_wall_crosses_it_and_one_on_the_floor_does_not(kind: st
     assert len(walls) >= len(arena.walls)
     outer = []
     for m in walls[: len(arena.walls)]:  # within the face's length: a box is its face plus a thickness at each end
-        (length, thick), along = np.linalg.norm(m[:3, :2], axis=0), 0.0
+        length, thick = np.linalg.norm(m[:3, :2], axis=0)
         along = 0.45 * (length - 2 * thick) / length
         outer.append(_in_box(m, rng, [-along, -0.5, -0.4], [along, -0.05, 0.4], 50))
     outer = np.concatenate(outer)
