@@ -2,8 +2,9 @@
 batch 1 1.5-2x (pose nets) to 3-7x (verifier, centre detector) faster than torch's traced graphs
 (one thread each, same run, the fast preset's runs of mouse, fish and hand).
 
-A :class:`Compiled` network is exported once per input shape (the batch left free, so one session
-serves every batch size), checked against torch on the example it was exported with, and run from
+A :class:`Compiled` network is exported once per input shape (the batch left free, so one export
+serves every batch size; batch 1 and larger batches each get a session, on one intra-op thread or all,
+whichever runs the first such call faster: :func:`faster`), checked against torch on the example it was exported with, and run from
 numpy. Where export fails or the check does not hold, it says so once and runs the torch graph
 (traced and frozen) instead: the same outputs either way, to float rounding. With a ``cache``
 folder the exported model is kept there (``<shape>.onnx``) and read back by later runs, which check
@@ -13,7 +14,10 @@ stages takes 5-10 s, a first estimate with torch's tracing 2.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import io
+import time
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -72,16 +76,33 @@ def onnx_bytes(module: nn.Module, examples: Sequence[torch.Tensor]) -> bytes:
     return buf.getvalue()
 
 
+# the sources that define the exported graphs: an export made by other code is not read back, even where
+# it would pass the check against torch (a rewrite with the same outputs and half the ops would go unused)
+GRAPH_SOURCES = ("train/models.py", "train/nets.py", "train/detector.py", "train/verifier.py", "skeletons/lie.py",
+                 "skeletons/kinematics.py", "infer/estimator.py")
+
+
+@functools.cache
+def graph_code() -> str:
+    """A short digest of :data:`GRAPH_SOURCES` as this checkout has them."""
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha1()
+    for name in GRAPH_SOURCES:
+        digest.update((root / name).read_bytes())
+    return digest.hexdigest()[:10]
+
+
 def onnx_cache(run: Path | None) -> Path | None:
     """Where a run's networks are kept exported (:mod:`infer.runtime`): ``<run>/onnx/``, per weights
-    file (its size and time), so retrained weights never meet an old export."""
+    file (its size and time) and the code of the graphs (:func:`graph_code`), so neither retrained
+    weights nor changed code meet an old export."""
     if run is None:
         return None
     weights = Path(run) / WEIGHTS
     if not weights.is_file():
         return None
     st = weights.stat()
-    return Path(run) / "onnx" / f"{st.st_size}-{st.st_mtime_ns}"
+    return Path(run) / "onnx" / f"{st.st_size}-{st.st_mtime_ns}-{graph_code()}"
 
 
 def agrees(got: np.ndarray, ref: np.ndarray) -> bool:
@@ -97,6 +118,23 @@ def agrees(got: np.ndarray, ref: np.ndarray) -> bool:
                 and per_sample.max() <= OUTLIER_WORST * scale)
 
 
+def faster(a: tuple[object, list[str]], b: tuple[object, list[str]], feed: dict[str, np.ndarray],
+           budget_s: float = 0.2) -> tuple[object, list[str]]:
+    """Of two sessions of one model, the one that runs ``feed`` faster (median of up to 7 runs each,
+    alternated, within about ``budget_s``). One intra-op thread against two: a seq network at batch 1 is
+    thousands of small ops, and handing them to a pool costs more than it gains (the fish's seq, 2 cores:
+    6.95 -> 4.7 ms a frame, its hand 6.91 -> 5.08); a full-frame heatmap gains from the second thread."""
+    times: list[list[float]] = [[], []]
+    for _ in range(7):
+        for sess, t in zip((a[0], b[0]), times, strict=True):
+            t0 = time.perf_counter()
+            sess.run(None, feed)
+            t.append(time.perf_counter() - t0)
+        if sum(map(sum, times)) > budget_s and len(times[0]) >= 2:
+            break
+    return a if np.median(times[0][1:] or times[0]) <= np.median(times[1][1:] or times[1]) else b
+
+
 class Compiled:
     """``module`` (eval mode) as a callable on tensors -> tensor, through ``backend``."""
 
@@ -104,7 +142,9 @@ class Compiled:
         if backend not in BACKENDS:
             raise ValueError(f"backend {backend!r}: expected one of {BACKENDS}")
         self.module, self.backend, self.name, self.cache = module.eval(), backend, name, cache
-        self.sessions: dict[tuple, tuple[object, list[str]]] = {}  # (shape without batch, threads) -> session, its inputs
+        # (shapes without batch, threads allowed, batch of one) -> session, its inputs
+        self.sessions: dict[tuple, tuple[object, list[str]]] = {}
+        self.exports: dict[tuple, bytes] = {}  # shapes without batch -> the checked export, for the other batch sizes' session
         self.graphs: dict[tuple, torch.jit.ScriptModule] = {}  # full input shapes -> torch graph (torch backend, fallback)
         self.fell_back = ""  # why ONNX Runtime is not used, once it was tried and failed
 
@@ -123,7 +163,7 @@ class Compiled:
     @torch.no_grad()
     def __call__(self, *inputs: torch.Tensor) -> torch.Tensor:
         if self.backend == "onnxruntime" and not self.fell_back:
-            key = (tuple(tuple(x.shape[1:]) for x in inputs), torch.get_num_threads())
+            key = (tuple(tuple(x.shape[1:]) for x in inputs), torch.get_num_threads(), len(inputs[0]) == 1)
             got = self.sessions.get(key) or (self._session(key, inputs) if len(self.sessions) < MAX_SHAPES else None)
             if got is not None:
                 sess, names = got
@@ -138,7 +178,7 @@ class Compiled:
     def _session(self, key: tuple, inputs: Sequence[torch.Tensor]) -> tuple[object, list[str]] | None:
         """The cached export, else a fresh one, checked against torch and kept; None after a failure."""
         ref = self.module(*inputs).numpy()
-        cached = self._cached(inputs)
+        cached = self.exports.get(key[0]) or self._cached(inputs)
         got = None if cached is None else self._checked(cached, inputs, ref, key[1])
         if got is None or isinstance(got, str):  # none cached, or stale (other weights) or damaged: export again
             try:
@@ -149,23 +189,36 @@ class Compiled:
             if isinstance(got, str):
                 return self._fall_back(got)
             self._keep(inputs, model)
+            cached = model
+        if key[1] > 1:  # the same export on one thread (checked above: the thread count does not change the graph)
+            one = self._open(cached, 1)
+            if not isinstance(one, str):
+                got = faster(got, (one, got[1]), self._feed(inputs, got[1]))
+        self.exports[key[0]] = cached
         self.sessions[key] = got
         return got
 
     def _checked(self, model: bytes, inputs: Sequence[torch.Tensor], ref: np.ndarray, threads: int) -> tuple[object, list[str]] | str:
         """(session, its input names) when ``model`` gives torch's outputs ``ref`` on ``inputs``, else why not."""
-        import onnxruntime as ort
-
-        try:
-            sess = ort.InferenceSession(model, session_options(threads), providers=["CPUExecutionProvider"])
-        except Exception as e:
-            return f"ONNX Runtime cannot load the export ({type(e).__name__}: {str(e).splitlines()[0][:120]})"
+        sess = self._open(model, threads)
+        if isinstance(sess, str):
+            return sess
         names = [i.name for i in sess.get_inputs()]  # the exporter drops inputs the network ignores
         got = sess.run(None, self._feed(inputs, names))[0]
         if not agrees(got, ref) and not self._agrees_nudged(sess, names, inputs):
             diff = float(np.abs(got - ref).max()) if got.shape == ref.shape else float("inf")
             return f"ONNX Runtime differs from torch by {diff:.2g} on the export example"
         return sess, names
+
+    @staticmethod
+    def _open(model: bytes, threads: int):
+        """An ONNX Runtime session of ``model`` on ``threads`` intra-op threads, or why it cannot load."""
+        import onnxruntime as ort
+
+        try:
+            return ort.InferenceSession(model, session_options(threads), providers=["CPUExecutionProvider"])
+        except Exception as e:
+            return f"ONNX Runtime cannot load the export ({type(e).__name__}: {str(e).splitlines()[0][:120]})"
 
     def _agrees_nudged(self, sess, names: list[str], inputs: Sequence[torch.Tensor]) -> bool:
         """Whether the session gives torch's outputs on the example scaled by 1 + :data:`NUDGE` (see there)."""

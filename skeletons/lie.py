@@ -30,7 +30,8 @@ def skew(w: torch.Tensor) -> torch.Tensor:
     gradients) are those of stacking the entries, in 2 ONNX ops instead of 24 (a batch-1 seq stage
     is small ops)."""
     _check_last(w, 3, "skew")
-    return (w @ _constant("skew", w)).reshape(*w.shape[:-1], 3, 3)
+    flat = w @ _constant("skew", w)
+    return flat.reshape(-1, 3, 3) if w.dim() == 2 else flat.reshape(*w.shape[:-1], 3, 3)  # -1: no shape ops in ONNX
 
 
 def hat(xi: torch.Tensor) -> torch.Tensor:
@@ -58,17 +59,20 @@ def _series(theta2: torch.Tensor, coeffs: tuple[float, ...]) -> torch.Tensor:
 
 
 _CONSTANTS = {  # name -> its values, built once per dtype and device by _constant
-    "taylor": lambda: [[(-1) ** k / math.factorial(2 * k + j + 1) for k in range(6)] for j in range(3)],
+    "taylor": lambda: [[(-1) ** k / math.factorial(2 * k + j + 1) for k in range(SERIES_TERMS)] for j in range(3)],
     "eye3": lambda: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
     "bottom": lambda: [[0.0] * 4] * 3 + [[0.0, 0.0, 0.0, 1.0]],  # added to a (3, 4) block padded to (4, 4): a rigid transform
+    "pad": lambda: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]],  # (3, 4) -> (4, 4), a zero row below
     "skew": lambda: [[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]],  # w -> skew(w), row-major
 }
 _CACHE: dict[tuple[str, torch.dtype, torch.device], torch.Tensor] = {}
+SERIES_TERMS = 12  # Taylor terms kept ("taylor"): exp_bounded's float64 round-off at |omega|^2 = 3 (the 13th: 3e-20)
+BOUNDED_TERMS = {torch.float32: 7, torch.float16: 5, torch.bfloat16: 4}  # ... its terms per dtype (float32's 8th: 2e-9)
 
 
 def _constant(name: str, like: torch.Tensor) -> torch.Tensor:
     """A constant of :data:`_CONSTANTS` in ``like``'s dtype and on its device, made once: "taylor"
-    (3, 6) holds the Taylor coefficients in theta2 of sin t / t, (1 - cos t) / t^2 and
+    (3, :data:`SERIES_TERMS`) holds the Taylor coefficients in theta2 of sin t / t, (1 - cos t) / t^2 and
     (t - sin t) / t^3 (row j, term k: (-1)^k / (2k + j + 1)!). A batch-1 seq stage's time goes to
     small ops like building these."""
     key = (name, like.dtype, like.device)
@@ -77,27 +81,32 @@ def _constant(name: str, like: torch.Tensor) -> torch.Tensor:
     return _CACHE[key]
 
 
-def _coefficients(theta2: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """a = sin t / t, b = (1 - cos t) / t^2, c = (t - sin t) / t^3, safe at t = 0: the closed forms,
-    or below ``_SMALL`` their Taylor series (the three evaluated together by Horner's rule: one
-    op per term for all three)."""
+def _series3(theta2: torch.Tensor, terms: int) -> torch.Tensor:
+    """The Taylor series of sin t / t, (1 - cos t) / t^2 and (t - sin t) / t^3 in ``theta2`` (...,)
+    -> (..., 3), their first ``terms`` terms evaluated together by Horner's rule (one op per term)."""
+    co = _constant("taylor", theta2)
+    x = theta2[..., None]
+    series = co[:, terms - 1] * x + co[:, terms - 2]
+    for k in range(terms - 3, -1, -1):
+        series = series * x + co[:, k]
+    return series
+
+
+def _coefficients(theta2: torch.Tensor) -> torch.Tensor:
+    """(a, b, c) (..., 3) = sin t / t, (1 - cos t) / t^2, (t - sin t) / t^3, safe at t = 0: the closed
+    forms, or below ``_SMALL`` their Taylor series (6 terms: float64 round-off up to there)."""
     small = theta2 < _SMALL**2
     t2 = torch.where(small, torch.ones_like(theta2), theta2)  # keeps the closed forms finite
     t = torch.sqrt(t2)
     sin_t = torch.sin(t)
     closed = torch.stack([sin_t / t, (1 - torch.cos(t)) / t2, (t - sin_t) / (t2 * t)], -1)
-    co = _constant("taylor", theta2)
-    x = theta2[..., None]
-    series = co[:, -1].expand(*theta2.shape, 3)
-    for k in range(co.shape[1] - 2, -1, -1):
-        series = series * x + co[:, k]
-    return torch.where(small[..., None], series, closed)[..., None, None].unbind(-3)  # each (..., 1, 1), to scale matrices
+    return torch.where(small[..., None], _series3(theta2, 6), closed)
 
 
 def so3_exp(w: torch.Tensor) -> torch.Tensor:
     """Rodrigues' formula: (..., 3) axis-angle -> (..., 3, 3) rotation matrix."""
     _check_last(w, 3, "so3_exp")
-    a, b, _ = _coefficients((w * w).sum(-1))
+    a, b = _coefficients((w * w).sum(-1))[..., :2, None, None].unbind(-3)
     k = skew(w)
     eye = torch.eye(3, dtype=w.dtype, device=w.device)
     return eye + a * k + b * (k @ k)
@@ -113,15 +122,31 @@ def exp(xi: torch.Tensor) -> torch.Tensor:
     Round trip: ``log(exp(xi)) == xi`` for ``|omega| < pi``.
     """
     _check_last(xi, 6, "exp")
-    w, nu = xi[..., :3], xi[..., 3:]
-    a, b, c = _coefficients((w * w).sum(-1))
-    k = skew(w)
+    w = xi[..., :3]
+    return _rigid(xi, _coefficients((w * w).sum(-1)))
+
+
+def exp_bounded(xi: torch.Tensor) -> torch.Tensor:
+    """:func:`exp` of twists with ``|omega|^2 <= 3`` (a seq stage's motion, each component tanh-bounded
+    to 1 rad): the coefficients from their Taylor series alone, without the closed forms and the branch
+    between them, to the dtype's round-off (:data:`BOUNDED_TERMS`; float64: :data:`SERIES_TERMS`). Beyond
+    the bound the series still converges, less exactly (float32 at ``|omega|^2 = 10``: 8e-6). A third of
+    exp's ONNX ops: a batch-1 seq stage's time goes to small ops."""
+    _check_last(xi, 6, "exp_bounded")
+    w = xi[..., :3]
+    return _rigid(xi, _series3((w * w).sum(-1), BOUNDED_TERMS.get(xi.dtype, SERIES_TERMS)))
+
+
+def _rigid(xi: torch.Tensor, coefficients: torch.Tensor) -> torch.Tensor:
+    """The transform (..., 4, 4) of twists (..., 6) given their (a, b, c) (..., 3) (see :func:`exp`)."""
+    a, b, c = coefficients[..., None, None].unbind(-3)  # each (..., 1, 1), to scale matrices
+    k = skew(xi[..., :3])
     k2 = k @ k
     eye = _constant("eye3", xi)
     rot = eye + a * k + b * k2
     jac = eye + b * k + c * k2
-    top = torch.cat([rot, jac @ nu[..., None]], -1)
-    return torch.nn.functional.pad(top, (0, 0, 0, 1)) + _constant("bottom", xi)  # the last row (0, 0, 0, 1)
+    top = torch.cat([rot, jac @ xi[..., 3:, None]], -1)
+    return _constant("pad", xi) @ top + _constant("bottom", xi)  # the last row (0, 0, 0, 1), without a Pad's shape ops
 
 
 def so3_log(rot: torch.Tensor) -> torch.Tensor:

@@ -9,7 +9,7 @@ from torch import nn
 
 import skeletons
 from skeletons.kinematics import Tree, compose, fk_joints
-from skeletons.lie import exp, inverse, log, transform_points
+from skeletons.lie import exp, exp_bounded, inverse, log, skew, transform_points
 from train.config import TrainConfig
 from train.nets import ConvNet
 
@@ -197,27 +197,38 @@ class ParaDof(nn.Module):
 
 def patch_grid(points: torch.Tensor, center: torch.Tensor, cube_mm: float, patch: float, px: int) -> torch.Tensor:
     """Sampling grid (B, px, px, 2) of a square of ``patch`` x cube around normalised points (B, 3)
-    in the crop of a cube centred at ``center`` (B, 3) mm (exact perspective, not weak)."""
+    in the crop of a cube centred at ``center`` (B, 3) mm (exact perspective, not weak). x and y in
+    one product with a constant unit grid: what affine_grid makes, in a third of the ONNX ops
+    (a batch-1 seq stage's time goes to small ops)."""
     h = cube_mm / 2
-    cz = center[:, 2]
-    z = cz + h * points[:, 2]
-    gx = (cz / h) * ((center[:, 0] + h * points[:, 0]) / z - center[:, 0] / cz)
-    gy = (cz / h) * ((center[:, 1] + h * points[:, 1]) / z - center[:, 1] / cz)
-    a = patch * cz / z
-    base = (torch.arange(px, dtype=points.dtype, device=points.device) + 0.5) * (2.0 / px) - 1  # pixel centres
-    xs = a[:, None] * base + gx[:, None]  # (B, px), what affine_grid makes, in plain ops (ONNX opset 17)
-    ys = a[:, None] * base + gy[:, None]
-    return torch.stack([xs[:, None, :].expand(-1, px, -1), ys[:, :, None].expand(-1, -1, px)], -1)
+    cz = center[:, 2:3]
+    z = cz + h * points[:, 2:3]
+    gxy = (cz / h) * ((center[:, :2] + h * points[:, :2]) / z - center[:, :2] / cz)  # (B, 2): the patch's centre
+    a = patch * cz / z  # (B, 1): its half-width
+    return a[:, None, None, :] * _unit_grid(px, points) + gxy[:, None, None, :]
 
 
-def adjoint_inverse(g: torch.Tensor, xi: torch.Tensor) -> torch.Tensor:
-    """``Ad_{g^-1} xi``: a twist (..., 6) of the outer frame as a twist of g's (..., 4, 4) local frame,
-    so that ``g e^{Ad_{g^-1} xi} = e^xi g``. Through exp the local transform stays rigid; the
-    product ``g^-1 e^xi g`` in float32 is not, and its error compounds down a 21-keypoint chain."""
-    rt = g[..., :3, :3].transpose(-1, -2)
-    w = (rt @ xi[..., :3, None])[..., 0]
-    nu = (rt @ xi[..., 3:, None])[..., 0] - torch.cross((rt @ g[..., :3, 3:])[..., 0], w, dim=-1)
-    return torch.cat([w, nu], -1)
+_UNIT_GRIDS: dict[tuple[int, torch.dtype, torch.device], torch.Tensor] = {}
+
+
+def _unit_grid(px: int, like: torch.Tensor) -> torch.Tensor:
+    """(px, px, 2) pixel centres of [-1, 1]^2, x along the last axis' first entry (columns), made once."""
+    key = (px, like.dtype, like.device)
+    if key not in _UNIT_GRIDS:
+        base = (torch.arange(px, dtype=like.dtype, device=like.device) + 0.5) * (2.0 / px) - 1
+        _UNIT_GRIDS[key] = torch.stack([base[None, :].expand(px, px), base[:, None].expand(px, px)], -1).contiguous()
+    return _UNIT_GRIDS[key]
+
+
+def local_motion(g: torch.Tensor, eta: torch.Tensor, pivot: torch.Tensor) -> torch.Tensor:
+    """``Ad_{g^-1} Ad_{T(p)} eta``: a motion (..., 6) of the outer frame about ``pivot`` p (..., 3) as a
+    twist of g's (..., 4, 4) local frame, so that ``g e^{result} = e^{about(eta, p)} g``: with
+    ``R, t`` of g, ``w' = R^T w`` and ``nu' = R^T nu + (R^T (p - t)) x w'``, the three rotated in one
+    product. Through exp the local transform stays rigid; the product ``g^-1 e^xi g`` in float32 is
+    not, and its error compounds down a 21-keypoint chain."""
+    cols = torch.stack([eta[..., :3], eta[..., 3:], pivot - g[..., :3, 3]], -1)  # (..., 3, 3)
+    w, nu, arm = (g[..., :3, :3].transpose(-1, -2) @ cols).unbind(-1)
+    return torch.cat([w, nu + (skew(arm) @ w[..., None])[..., 0]], -1)
 
 
 STATE_BOUND = 4.0  # state features (patch units): a keypoint further than this from its anchor is far anyway
@@ -262,7 +273,7 @@ class Seq(nn.Module):
     Stage t sees a local patch around its parent's current estimate (the root stage: its own, para's root
     estimate, or the crop centre) and the partial skeleton there, and regresses a motion of t's subtree about that
     anchor in the crop frame, ``M = e^eta``. Written as paper Eq. 7 it is
-    ``g_{1:t} <- g_{1:t} e^dxi_t`` with ``dxi_t = Ad_{g_{1:t}^-1} eta`` (:func:`adjoint_inverse`): the
+    ``g_{1:t} <- g_{1:t} e^dxi_t`` with ``dxi_t = Ad_{g_{1:t}^-1} eta`` (:func:`local_motion`): the
     same update on the manifold, in the coordinates the image shows."""
 
     def __init__(self, cfg: TrainConfig, skel: skeletons.Skeleton, cube_mm: float, para: Para | None = None):
@@ -277,6 +288,8 @@ class Seq(nn.Module):
         self.cube_mm, self.patch, self.px, self.scale = cube_mm, cfg.seq.patch, cfg.seq.input_px, cfg.seq.motion_scale
         self.upsample, self.root_at_estimate = cfg.seq.upsample, cfg.seq.root_anchor == "estimate"
         self.sweeps = cfg.seq.sweeps
+        # para's home keypoints (T, 4) in homogeneous coordinates: g[:, :3, :] @ home_h[t] is one product a point
+        self.register_buffer("home_h", nn.functional.pad(self.para.home, (0, 1), value=1.0), persistent=False)
 
     def tree_transforms(self, local: torch.Tensor) -> torch.Tensor:
         """Local transforms (B, T, 4, 4) -> accumulated g_{1:t} (B, T, 4, 4)."""
@@ -288,12 +301,12 @@ class Seq(nn.Module):
         r = self.upsample
         return image if r == 1 else image[..., r // 2 :: r, r // 2 :: r]
 
-    def anchor(self, t: int, g_parent: torch.Tensor | None, g_t: torch.Tensor, center: torch.Tensor) -> torch.Tensor:
+    def anchor(self, t: int, g_parent: torch.Tensor | None, x_t: torch.Tensor, center: torch.Tensor) -> torch.Tensor:
         """Where stage t's patch is centred (B, 3), normalised: its parent's current keypoint; for the
-        root, its own current keypoint (para's root estimate) or the crop centre."""
+        root, its own current keypoint ``x_t`` (para's root estimate) or the crop centre."""
         if g_parent is not None:
-            return transform_points(g_parent, self.para.home[self.parents[t]])
-        return transform_points(g_t, self.para.home[t]) if self.root_at_estimate else torch.zeros_like(center)
+            return g_parent[:, :3, :] @ self.home_h[self.parents[t]]
+        return x_t if self.root_at_estimate else torch.zeros_like(center)
 
     def keypoints(self, local: torch.Tensor) -> torch.Tensor:
         """Local transforms (B, T, 4, 4) -> keypoints (B, T, 3)."""
@@ -317,14 +330,17 @@ class Seq(nn.Module):
     def update(self, k: int, image: torch.Tensor, center: torch.Tensor, g_parent: torch.Tensor | None,
                local: torch.Tensor) -> torch.Tensor:
         """Stage k's new local transform l_t (B, 4, 4) of its keypoint t, given t's parent's final g_{1:p} (None: root)."""
-        t = self.keypoint(k)
-        home, lt = self.para.home, local[:, t]
+        t, kids, home = self.keypoint(k), self.children_of[self.keypoint(k)], self.home_h
+        lt = local[:, t]
         g_t = lt if g_parent is None else g_parent @ lt
-        anchor = self.anchor(t, g_parent, g_t, center)
-        points = [transform_points(g_t, home[t])] + [transform_points(g_t @ local[:, c], home[c]) for c in self.children_of[t]]
-        state = torch.cat([(x - anchor) / self.patch for x in points], -1).clamp(-STATE_BOUND, STATE_BOUND)
+        x_t = g_t[:, :3, :] @ home[t]
+        anchor = self.anchor(t, g_parent, x_t, center)
+        points = x_t[:, None]  # (B, 1 + children, 3): t's keypoint and its children's, as they are now
+        if kids:
+            points = torch.cat([points, (g_t[:, None, :3, :] @ (local[:, kids] @ home[kids][..., None]))[..., 0]], 1)
+        state = ((points - anchor[:, None]) / self.patch).flatten(1).clamp(-STATE_BOUND, STATE_BOUND)
         eta = MOTION_BOUND * torch.tanh(self.scale * self.stages[k](self.patch_at(image, center, anchor), state) / MOTION_BOUND)
-        return lt @ exp(adjoint_inverse(g_t, about(eta, anchor)))
+        return lt @ exp_bounded(local_motion(g_t, eta, anchor))  # |omega| <= sqrt(3): eta's rotation is tanh-bounded
 
     def step(self, image: torch.Tensor, center: torch.Tensor, local: torch.Tensor, k: int) -> torch.Tensor:
         """Apply stage k: new local transforms (B, T, 4, 4)."""

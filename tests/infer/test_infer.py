@@ -132,7 +132,7 @@ def test_predict_cli_reads_16bit_png(runs: Path, tiny_data: Path, tmp_path: Path
 
 @pytest.mark.parametrize("backend", ["onnxruntime", "torch"])
 def test_compiled_networks_give_the_eager_models_keypoints(runs: Path, backend: str) -> None:
-    """seq's network through ONNX Runtime (one session for every batch size) or torch's traced
+    """seq's network through ONNX Runtime (one export: a session for batch 1, one for the others) or torch's traced
     graphs (one per shape) gives the eager model's keypoints on inputs it was not built on."""
     import torch
 
@@ -149,7 +149,7 @@ def test_compiled_networks_give_the_eager_models_keypoints(runs: Path, backend: 
             eager = est.model(other, centers).double() * est.cube_mm / 2 + centers.double()[:, None]
         assert np.abs(est.predict_crops(other, centers) - eager.numpy()).max() < 1e-3  # mm
     assert not est.net.fell_back
-    assert (len(est.net.sessions), len(est.net.graphs)) == ((1, 0) if backend == "onnxruntime" else (0, 2))
+    assert (len(est.net.sessions), len(est.net.exports), len(est.net.graphs)) == ((2, 1, 0) if backend == "onnxruntime" else (0, 0, 2))
 
 
 def test_a_seq_run_recentres_with_its_para_alone(runs: Path) -> None:

@@ -1,8 +1,9 @@
-"""infer.runtime: ONNX Runtime gives torch's outputs at every batch size from one session, and a
+"""infer.runtime: ONNX Runtime gives torch's outputs at every batch size from one export, and a
 network the exporter cannot take falls back to torch with one warning and the same outputs."""
 
 from __future__ import annotations
 
+import time
 import warnings
 
 import numpy as np
@@ -25,7 +26,9 @@ class _Net(nn.Module):
         return self.fc(torch.relu(self.bn(self.conv(x))).mean((2, 3)))
 
 
-def test_one_session_serves_every_batch_size_with_torch_s_outputs():
+def test_one_export_serves_every_batch_size_with_torch_s_outputs(monkeypatch):
+    exports = []
+    monkeypatch.setattr(runtime, "onnx_bytes", lambda m, ex: exports.append(1) or onnx_bytes(m, ex))
     net = _Net().eval()
     run = Compiled(net, "onnxruntime")
     for b in (1, 7, 2):
@@ -33,14 +36,14 @@ def test_one_session_serves_every_batch_size_with_torch_s_outputs():
         with torch.no_grad():
             want = net(x, c)
         np.testing.assert_allclose(run(x, c).numpy(), want.numpy(), atol=1e-5)
-    assert len(run.sessions) == 1 and not run.graphs and not run.fell_back
+    assert len(exports) == 1 and len(run.sessions) == 2 and not run.graphs and not run.fell_back  # batch 1, and the others
     threads = torch.get_num_threads()
     try:
         torch.set_num_threads(1 if threads > 1 else 2)  # a session is made for a thread count
         run(torch.rand(1, 1, 16, 16), torch.rand(1, 3))
     finally:
         torch.set_num_threads(threads)
-    assert len(run.sessions) == 2
+    assert len(run.sessions) == 3
     for sess, _ in run.sessions.values():  # threads sleep between runs: a spinning pool halved the single-frame pipeline
         opts = sess.get_session_options()
         assert opts.get_session_config_entry("session.intra_op.allow_spinning") == "0"
@@ -95,6 +98,24 @@ def test_an_export_a_pixel_off_on_its_example_is_kept_when_it_agrees_on_the_nudg
     with pytest.warns(RuntimeWarning, match="running it in torch"):
         again(torch.rand(1, 1, 16, 16), torch.rand(1, 3))
     assert again.fell_back and not again.sessions
+
+
+class _Sleeps:
+    def __init__(self, seconds: float):
+        self.seconds, self.runs = seconds, 0
+
+    def run(self, outputs, feed):
+        self.runs += 1
+        time.sleep(self.seconds)
+
+
+def test_the_faster_of_two_sessions_is_kept_and_timing_stays_within_its_budget():
+    slow, quick = _Sleeps(0.004), _Sleeps(0.001)
+    assert runtime.faster((slow, ["in0"]), (quick, ["in0"]), {})[0] is quick
+    assert runtime.faster((quick, ["in0"]), (slow, ["in0"]), {})[0] is quick
+    a, b = _Sleeps(0.05), _Sleeps(0.06)
+    runtime.faster((a, []), (b, []), {}, budget_s=0.2)
+    assert a.runs == b.runs == 2  # two rounds reach the budget: no more
 
 
 def test_an_unknown_backend_is_refused():

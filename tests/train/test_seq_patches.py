@@ -93,7 +93,7 @@ def test_the_root_stages_patch_is_centred_on_paras_root_estimate(crops, rendered
     with torch.no_grad():
         local = model.initial(image)
         root = model.keypoints(local)[0, 0]  # para's root estimate, normalised
-        anchor = model.anchor(0, None, local[:, 0], center)[0]
+        anchor = model.anchor(0, None, local[:, 0, :3, :] @ model.home_h[0], center)[0]
         grid = patch_grid(anchor[None], center, 150.0, cfg.seq.patch, cfg.seq.input_px)[0]
     assert torch.allclose(anchor, root, atol=1e-6)
     res = image.shape[-1]

@@ -20,7 +20,7 @@ from train.config import resolve
 from train.data import augment, prepare
 from train.loop import train
 from train.methods import build
-from train.models import Para, Seq, adjoint_inverse, canonical_home, patch_grid
+from train.models import Para, Seq, about, canonical_home, local_motion, patch_grid
 from train.run import load_model, run_dir
 
 
@@ -251,14 +251,17 @@ def test_seq_refuses_a_para_run_of_another_network(prepared, tmp_path: Path) -> 
         train_seq(_cfg(Path("d"), tmp_path, "seq", "twist_scale=1.0"), progress=False, data=prepared)
 
 
-def test_adjoint_inverse_moves_the_frame_by_the_outer_motion() -> None:
+def test_local_motion_moves_the_frame_by_the_outer_motion_about_its_pivot() -> None:
     from scipy.linalg import expm
 
     from skeletons.lie import hat
 
     torch.manual_seed(5)
     g = exp(torch.randn(8, 6, dtype=torch.float64))
-    xi = 0.7 * torch.randn(8, 6, dtype=torch.float64)
-    lhs = g @ exp(adjoint_inverse(g, xi))
-    rhs = torch.stack([torch.from_numpy(expm(hat(x).numpy())) for x in xi]) @ g  # e^xi g, by scipy
+    eta, pivot = 0.7 * torch.randn(8, 6, dtype=torch.float64), torch.randn(8, 3, dtype=torch.float64)
+    lhs = g @ exp(local_motion(g, eta, pivot))
+    rhs = torch.stack([torch.from_numpy(expm(hat(x).numpy())) for x in about(eta, pivot)]) @ g  # e^xi g, by scipy
     assert torch.allclose(lhs, rhs, atol=1e-10)
+    turn = torch.cat([eta[:, :3], torch.zeros(8, 3, dtype=torch.float64)], -1)  # a pure turn about the pivot leaves it where it was
+    moved = g @ exp(local_motion(g, turn, pivot)) @ torch.linalg.inv(g)
+    assert torch.allclose((moved[:, :3, :3] @ pivot[..., None])[..., 0] + moved[:, :3, 3], pivot, atol=1e-10)
