@@ -27,6 +27,7 @@ from infer.runtime import Compiled, onnx_cache
 from infer.verify import Proposal, Verifier, distinct, proposals
 from synth.camera import Intrinsics
 from train.data import floor_of
+from train.levels import levelled
 from train.models import Seq
 from train.preprocess import denormalize_joints, object_crop, refine_center
 from train.run import load_model
@@ -192,7 +193,7 @@ class PoseEstimator:
         self.centre = None if detector is None else CentreDetector.load(detector, self.target, backend)
         self.verifier = None if verifier is None else Verifier.load(verifier, self.target, backend)
         cache = onnx_cache(run)
-        self.net = Compiled(self.model, backend, f"{run}: pose network", cache)
+        self.net = Compiled(levelled(self.model), backend, f"{run}: pose network", cache)  # a tree's levels at once
         self.first_net = self.net if not isinstance(self.model, Seq) else Compiled(  # the passes that only re-centre
             ParaPass(self.model), backend, f"{run}: its para pass", None if cache is None else cache / "para-pass")
         self._background: tuple[weakref.ref, Intrinsics, Grid, Plane | None] | None = None

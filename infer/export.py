@@ -10,6 +10,7 @@ import torch
 from torch import nn
 
 from infer.timing import calls_per_second
+from train.levels import levelled
 from train.run import load_model
 
 
@@ -29,7 +30,7 @@ def export_onnx(run: Path, out: Path, batch: int = 1) -> dict[str, Any]:
     import onnxruntime as ort
 
     cfg, skel, model, cube = load_model(run)
-    wrapper = Exported(model).eval()
+    wrapper = Exported(levelled(model)).eval()  # a seq network on a tree: each level's stages at once (train.levels)
     gen = torch.Generator().manual_seed(0)
     image = torch.rand(batch, 1, cfg.model_px, cfg.model_px, generator=gen) * 2 - 1
     center = torch.tensor([[10.0, -5.0, 650.0]]).repeat(batch, 1)
