@@ -336,7 +336,20 @@ def maze(rng: np.random.Generator, r: Rodent, reach: float, arms: int) -> TopAre
     normals_a = np.concatenate(normals) if normals else np.zeros((0, 2))
     kind = "plus_maze" if arms == 4 else "y_maze"
     return TopArena(kind, shapes, Floor(), tuple(regions), segs_a, normals_a, np.full(len(segs_a), h), length + t,
-                    meta={"elevation": elevation, "open_arms": open_pair})
+                    meta={"elevation": elevation, "open_arms": open_pair, "arm_angles": tuple(float(a) for a in angles),
+                          "arm_width": w, "arm_length": length})
+
+
+def on_arms(arena: TopArena, xy: np.ndarray, margin: float) -> bool:
+    """A maze's floor: whether ``xy`` lies on an arm (from the maze's centre to the arm's end) at least
+    ``margin`` metres inside its sides and end. The free regions say where a single frame's body may
+    be centred; a walk from arm to arm crosses the junction between them, where no region reaches."""
+    w, length = arena.meta["arm_width"], arena.meta["arm_length"]
+    for a in arena.meta["arm_angles"]:
+        along = xy[0] * math.cos(a) + xy[1] * math.sin(a)
+        if -margin <= along <= length - margin and abs(-xy[0] * math.sin(a) + xy[1] * math.cos(a)) <= w / 2 - margin:
+            return True
+    return False
 
 
 def home_cage(rng: np.random.Generator, r: Rodent, reach: float) -> TopArena:

@@ -143,6 +143,9 @@ class SampleMaker:
         owner = np.concatenate([np.repeat(g.members, len(g.vertices)) for g in self.scene.groups])
         self.trunk = np.array([self.scene.visuals[v].link not in leaves for v in owner])  # vertices off leaf links
         self.body = float(np.linalg.norm(kp[:, None] - kp[None], axis=-1).max()) or self.reach  # body length, m
+        trunk = home[self.trunk] - centroid if self.trunk.any() else home - centroid
+        # the trunk's footprint at scale 1 (m): ahead of the keypoints' centroid (+x, the skeleton's forward), behind, aside
+        self.footprint = (float(trunk[:, 0].max()), float(-trunk[:, 0].min()), float(np.abs(trunk[:, 1]).max()))
         self.palm_side = _palm_side(skel)
         self.legacy = settings.background.kind in LEGACY
         for kind in settings.arena.kinds:

@@ -78,6 +78,24 @@ def _steer(heading: float, xy: np.ndarray, goal: np.ndarray) -> float:
     return (want - heading + math.pi) % (2 * math.pi) - math.pi
 
 
+def _in_arm(arena: TopArena, xy: np.ndarray) -> float | None:
+    """The axis angle of the maze arm that ``xy`` lies in beyond the junction (an arm width from the
+    centre), or None at the junction."""
+    angles = np.array(arena.meta["arm_angles"])
+    along = xy[0] * np.cos(angles) + xy[1] * np.sin(angles)
+    i = int(np.argmax(along))
+    return None if along[i] < arena.meta["arm_width"] else float(angles[i])
+
+
+def _along_arm(arena: TopArena, xy: np.ndarray, heading: float, turn: float) -> float:
+    """A maze walker's turn rate (rad/s): beyond the junction, towards the axis of the arm it is in, the
+    nearer way along it (so a walk follows the arm, not into its side); at the junction ``turn`` itself."""
+    axis = _in_arm(arena, xy)
+    if axis is None:
+        return turn
+    return -3.0 * ((heading - axis + math.pi / 2) % math.pi - math.pi / 2)  # to the nearer of the axis' two ways
+
+
 def top_motion(rng: np.random.Generator, maker: SampleMaker, sensor: Sensor, ctx: TopContext, n: int,
                scale: float) -> dict[str, np.ndarray]:
     """Per frame: floor position (n, 2), heading (n,), rear angle (n,) degrees, joint values (n, D) and
@@ -91,20 +109,31 @@ def top_motion(rng: np.random.Generator, maker: SampleMaker, sensor: Sensor, ctx
     kinds = ({"cruise": 0.5, "burst": 0.1, "glide": 0.2, "turn": 0.2} if fish else
              {"walk": 0.45, "turn": 0.2, "still": 0.1, "rear": 0.15, "groom": 0.1})
     behaviour = _segments(rng, n, fps, kinds)
-    def ok(p: np.ndarray, tol: float = 0.01) -> bool:  # within the free regions and in view
-        return arena.inside(p, tol) and maker._in_view(sensor.k, ctx, p)
+    maze = "arm_angles" in arena.meta
+    front, back, side = (scale * f for f in maker.footprint)  # a maze's walls stay this far from the body's axis
+
+    def ok(p: np.ndarray, tol: float = 0.01) -> bool:  # within the free regions (a maze: its arms' floor) and in view
+        return (arenas.on_arms(arena, p, side) if maze else arena.inside(p, tol)) and maker._in_view(sensor.k, ctx, p)
+
+    def fits(p: np.ndarray, heading: float) -> bool:  # mazes: the trunk's front and back on the arms' floor too
+        u = np.array([math.cos(heading), math.sin(heading)])
+        return not maze or (arenas.on_arms(arena, p + front * u, side) and arenas.on_arms(arena, p - back * u, side))
 
     for _ in range(50):
         xy, heading = arenas.sample_spot(rng, arena)
-        if ok(xy):
+        if ok(xy) and fits(xy, heading):
             break
     pitch = [i for i, d in enumerate(maker.skel.dof_names) if d.endswith("_pitch")]
     yaw = [i for i, d in enumerate(maker.skel.dof_names) if d.endswith("_yaw")]
     lim = maker.skel.limits.numpy()
     base = keyposes(rng, maker, n, fps, 1.0) * 0.5
+    bend = 1.0  # a maze arm leaves the spine this share of its sideways bend: what the arm's width has room for
+    if maze:
+        bend = float(np.clip((arena.meta["arm_width"] / 2 - side) / (0.5 * front), 0.0, 1.0))
+        base[:, yaw] *= bend
     gap_lo, gap_hi = maker.gap(rng, arena), maker.gap(rng, arena)
     state = Smooth.at([0.0, 0.0, 0.0, 0.0, gap_lo])  # speed, turn rate, rear, groom, height
-    phase, rear_goal, turn_goal = 0.0, 0.0, 0.0
+    phase, rear_goal, turn_goal, backing = 0.0, 0.0, 0.0, False
     out = {k: [] for k in ("xy", "heading", "rear", "q", "height")}
     for t in range(n):
         b = behaviour[t]
@@ -115,14 +144,22 @@ def top_motion(rng: np.random.Generator, maker: SampleMaker, sensor: Sensor, ctx
             rear_goal = rng.uniform(*s.arena.rodent.rear_deg) if b == "rear" else 0.0
             height_goal = rng.uniform(min(gap_lo, gap_hi), max(gap_lo, gap_hi))
         goal_turn, goal_speed = turn_goal, speed_goal
+        if maze:  # in an arm, along the arm (at the junction the turn is free: that is where a mouse picks its next arm)
+            goal_turn = _along_arm(arena, xy, heading, goal_turn)
         ahead = xy + 0.6 * max(state.value[0], 0.3 * body) * np.array([math.cos(heading), math.sin(heading)])
-        if not ok(ahead):  # about to leave the arena or the view: slow down, turn towards its middle
+        if not (ok(ahead) and fits(ahead, heading)):  # about to leave the arena or the view: slow down, turn towards its middle
             goal_turn = 3.0 * np.sign(_steer(heading, xy, np.zeros(2)) or 1.0)
             goal_speed = 0.2 * speed_goal
+            backing = backing or not fits(xy, heading + 0.3 * np.sign(goal_turn))  # an arm's end, too narrow to turn in
+        if backing and (_in_arm(arena, xy) is None or (t > 0 and b != behaviour[t - 1])):
+            backing = False  # back at the junction, where it may turn (or it does something else)
+        if backing:  # back out of the arm (a real mouse curls round; this body cannot)
+            goal_turn, goal_speed = _along_arm(arena, xy, heading, 0.0), -0.3 * body
         v, w, rear, groom, height = state.step([goal_speed, goal_turn, rear_goal, float(b == "groom"), height_goal], a)
-        heading += w * dt
+        if fits(xy, heading + w * dt):  # in an arm a turn waits until the body fits (at the junction)
+            heading += w * dt
         step = xy + v * dt * np.array([math.cos(heading), math.sin(heading)])
-        xy = step if ok(step, 0.03) else xy  # steering keeps it inside; this only stops runaways
+        xy = step if ok(step, 0.03) and fits(step, heading) else xy  # steering keeps it inside; this only stops runaways
         q = base[t].copy()
         if fish:  # a tail wave travelling backwards, stronger with speed, plus a bend into turns
             phase += 2 * math.pi * float(np.clip(2 + 3 * v / body, 2, 8)) * dt
@@ -131,7 +168,7 @@ def top_motion(rng: np.random.Generator, maker: SampleMaker, sensor: Sensor, ctx
             q[yaw] = amp * np.sin(phase - 2 * math.pi * 0.9 * j) * lim[yaw, 1] + np.clip(w / 3, -1, 1) * 0.4 * lim[yaw, 1]
         else:  # gait on the yaw joints while walking, a curled head while grooming
             phase += 2 * math.pi * 3.0 * dt
-            q[yaw] += 0.15 * min(1.0, v / body) * np.sin(phase + np.arange(len(yaw))) * lim[yaw, 1]
+            q[yaw] += bend * 0.15 * min(1.0, v / body) * np.sin(phase + np.arange(len(yaw))) * lim[yaw, 1]
             head = pitch[: max(1, len(pitch) // 2)]
             q[head] += groom * (0.7 * lim[head, 1] + 0.05 * np.sin(2 * math.pi * 5 * t * dt))
         out["xy"].append(xy.copy())

@@ -14,6 +14,7 @@ from synth.camera import Intrinsics, project
 from synth.generate import shard_rng
 from synth.render import SampleMaker
 from synth.scene import DepthScene
+from synth.sequence import top_motion, top_sequence
 from synth.settings import Rodent, settings_for
 
 K = Intrinsics(365.5, 365.5, 256.0, 212.0, 512, 424)  # Kinect v2 sized, principal point on a pixel centre
@@ -231,3 +232,34 @@ def test_no_body_passes_through_a_maze_wall() -> None:
         trunk = (frame.vertices[maker.trunk] - cam[:3, 3]) @ cam[:3, :3]
         assert not _inside_walls(arena, trunk, 0.002).any(), f"draw {i}: a trunk inside a wall"
     assert first_through >= 6, first_through
+
+
+def test_a_walk_in_a_maze_keeps_the_body_out_of_the_walls() -> None:
+    """Sequences in maze arms: the walker keeps the trunk's front and back on the arms' floor, turns where
+    the body fits, follows the arm beyond the junction and bends the spine no more than the arm has room
+    for, so the trunk stays out of the walls (the oracle: the boxes as drawn). Before, 41% of plus-maze
+    and 48% of Y-maze sequence frames had it in a wall; the first version of this walker, 16% here."""
+    maker = _maker("mouse", "arena.kinds=[y_maze, plus_maze]", "full_frame=true")
+    rng = shard_rng(0, "maze walk", 0)
+    through, frames = 0, 0
+    for _ in range(6):
+        arena = maker.new_arena(rng)
+        walk = top_sequence(rng, maker, maker.sensors[0], arena, 32, (0, 0))
+        cam = walk[0].shapes["box"][0] @ np.linalg.inv(arena.shapes["box"][0])  # camera <- arena, fixed in a sequence
+        through += sum(bool(_inside_walls(arena, (f.vertices[maker.trunk] - cam[:3, 3]) @ cam[:3, :3], 0.002).any()) for f in walk)
+        frames += len(walk)
+    assert through <= 0.02 * frames, f"{through} of {frames} frames with the trunk in a wall"
+
+
+def test_a_walk_in_a_maze_stays_on_its_arms_and_goes_somewhere() -> None:
+    """The maze walker's floor positions stay on the arms, and it walks (3 s: a median of 9 cm here, an open
+    field's 4 cm), not stuck where a turn does not fit (a first version stood at arm ends)."""
+    maker = _maker("mouse", "arena.kinds=[y_maze, plus_maze]", "full_frame=true")
+    rng = shard_rng(0, "maze motion", 0)
+    travel = []
+    for _ in range(8):
+        arena = maker.new_arena(rng)
+        m = top_motion(rng, maker, maker.sensors[0], maker.top_context(rng, maker.sensors[0], arena), 90, 1.0)
+        assert all(arenas.on_arms(arena, xy, 0.0) for xy in m["xy"])
+        travel.append(float(np.linalg.norm(np.diff(m["xy"], axis=0), axis=1).sum()))
+    assert np.median(travel) > 0.03, travel
