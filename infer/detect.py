@@ -26,9 +26,9 @@ from skeletons import Skeleton
 from synth.camera import Intrinsics
 
 DEPTH_RANGE_MM = (150.0, 4000.0)
-GRID_PX = 256  # frames are subsampled to about this many pixels across for detection (320 before: the fish's 1024 x 1024
-# frames at stride 4, not 3, cost 0.6 of the time; its detect_val found 146 -> 145, test_full 81 -> 80, sequences 116 -> 117 of
-# 118 with the verifier, the geometric alone 144 -> 144 of 151; frames of 512-848 px keep their strides)
+GRID_PX = 320  # frames are subsampled to about this many pixels across for detection (256 put the fish's 1024 x 1024
+# frames at stride 4 and cost 0.6 of the time, but lost 4 of its 116 sequence frames found with a background: its body
+# is a few cells wide there)
 FACING_DEG = 70.0  # an object's surface is within this of facing up (a wall's face is at 90)
 RING_FLOOR = 0.2  # least fraction of a blob's rim that is arena floor
 AREA_SLACK = (0.2, 1.6)  # a blob's area may be this times the skeleton's (occluded, partly out of view; noise)

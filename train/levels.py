@@ -89,12 +89,12 @@ class LevelSeq(nn.Module):
                 if len(level) > 1:
                     self.groups[f"{sweep}_{d}"] = GroupedStages([seq.stages[sweep * count + t] for t in level])
                     widest[d] = max(len(seq.children_of[t]) for t in level)
-        # per wide level: each node's children (padded with the identity's index, count) and the home points they move
-        # (padded with the node's own: a padded point is the node's keypoint, and its weights are zero)
         order = [t for level in self.levels for t in level]  # the nodes as forward() stacks them, level by level
         self.node_at = [order.index(t) for t in range(count)]
         for d, level in enumerate(self.levels[1:], 1):
             self.register_buffer(f"parent_at_{d}", torch.tensor([order.index(seq.parents[t]) for t in level]), persistent=False)
+        # per wide level: each node's children (padded with the identity's index, count) and the home points they move
+        # (padded with the node's own: a padded point is the node's keypoint, and its weights are zero)
         for d, k in widest.items():
             level = self.levels[d]
             idx = [seq.children_of[t] + [count] * (k - len(seq.children_of[t])) for t in level]
@@ -110,7 +110,7 @@ class LevelSeq(nn.Module):
             g = l_new = None  # (B, nodes so far, 4, 4) in level order: accumulated and new local transforms
             for d, level in enumerate(self.levels):
                 if d == 0:  # the root, alone: as Seq runs it
-                    lt = seq.update(sweep * count, image, center, None, local)[:, None]
+                    lt = seq.update(sweep * count + level[0], image, center, None, local)[:, None]
                     g = l_new = lt
                     continue
                 g_parent = g[:, getattr(self, f"parent_at_{d}")]  # every parent is final: a level above
