@@ -49,6 +49,7 @@ DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # tank, the hand leaves the RealSense's view for a while
 RECORDING_FRAMES = 600
 RECORDINGS = {"mouse": ("primesense", 0.0), "fish": (None, 0.0), "hand": ("realsense-d435-640x480", 1.0)}
+TIMING_REPEATS = 3  # each frame's pipeline time: the median of this many runs (one pass's FPS moved by 25-50% run to run)
 DETECTION_LABELS = {"geometric": "geometric", "verified": "proposals + verifier"}
 
 
@@ -122,7 +123,7 @@ def full_frame_figures(run: Path, folder: Path, keypoints: list[int], modes: tup
         est = PoseEstimator.load(run, detector=detector, verifier=verifier)
         if name != "geometric" and est.verifier is None:
             continue  # no verifier run beside the pose run
-        res = evaluate_full_frames(est, folder, modes=modes, keypoints=keypoints)
+        res = evaluate_full_frames(est, folder, modes=modes, keypoints=keypoints, timing_repeats=TIMING_REPEATS)
         out[name] = {m: {k: v for k, v in res[m].items() if k != "per_frame"} for m in modes} | {"frames": res["frames"]}
     return out
 
@@ -454,7 +455,9 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "Errors over the report's keypoint set (NYU-14 for the hand). A mean over found frames always stands beside the found "
              "rate, and *found by status* splits the frames with the object into those wholly in view, touching (a wall; the hand: "
              "the desk or a held object) and partly out of view; pipeline FPS is the whole of `PoseEstimator.estimate` at batch 1 "
-             "(detection, crops, network, re-centring, confidence).", *([""] + [" ".join(again)] if again else []), "",
+             f"(detection, crops, network, re-centring, confidence), each frame's time the median of {TIMING_REPEATS} runs of it; "
+             "this machine's speed drifts by 25-50% between passes, so compare FPS across commits only where they were measured "
+             "in one run (the README's figures for seq's network).", *([""] + [" ".join(again)] if again else []), "",
              "### Full frames through detection (test_full: a new arena and camera pose per frame)", "",
              *full_frame_table(all_res, "full_frames"), "",
              "### Frames of recordings, one at a time, without and with the recording's background (sequences split)", "",

@@ -93,10 +93,14 @@ def summarise(records: list[dict[str, Any]], cube_mm: float, min_confidence: flo
     }
 
 
-def _record(est: PoseEstimator, s: dict[str, np.ndarray], k: Intrinsics, bg: np.ndarray | None, keypoints: list[int]) -> dict[str, Any]:
-    t0 = time.perf_counter()
-    e: Estimate = est.estimate(s["full"], k, background=bg)
-    seconds = time.perf_counter() - t0
+def _record(est: PoseEstimator, s: dict[str, np.ndarray], k: Intrinsics, bg: np.ndarray | None, keypoints: list[int],
+            repeats: int = 1) -> dict[str, Any]:
+    times = []
+    for _ in range(repeats):  # the same estimate each time: only its time is measured again
+        t0 = time.perf_counter()
+        e: Estimate = est.estimate(s["full"], k, background=bg)
+        times.append(time.perf_counter() - t0)
+    seconds = float(np.median(times))
     present = bool(s["present"]) if "present" in s else True
     rec = {"present": present, "found": e.found, "confidence": e.confidence, "seconds": seconds, "reason": e.reason,
            "error_mm": None, "centre_error_mm": None, "status": STATUS_NAME.get(int(s.get("status", 0)), "ok")}
@@ -109,11 +113,12 @@ def _record(est: PoseEstimator, s: dict[str, np.ndarray], k: Intrinsics, bg: np.
 
 def evaluate_full_frames(est: PoseEstimator, folder: str | Path, modes: tuple[str, ...] = ("none",),
                          limit: int | None = None, keypoints: list[int] | None = None,
-                         min_confidence: float = 0.0, warmup: int = 2) -> dict[str, Any]:
+                         min_confidence: float = 0.0, warmup: int = 2, timing_repeats: int = 1) -> dict[str, Any]:
     """Per background mode (see :data:`MODES`) the :func:`summarise` figures of ``est`` on the first
     ``limit`` frames of the split at ``folder``; errors over ``keypoints`` (default all); an FPS
     is the whole of :meth:`PoseEstimator.estimate` at batch 1 (detection, crops, network, re-centring,
-    confidence), not counting building backgrounds. ``per_frame`` keeps each frame's record."""
+    confidence), not counting building backgrounds, each frame's time the median of ``timing_repeats``
+    runs of it (this machine's speed drifts within a pass). ``per_frame`` keeps each frame's record."""
     split = Split(Path(folder))
     idx = list(range(min(limit or len(split), len(split))))
     kp = list(range(len(est.skel.keypoints))) if keypoints is None else list(keypoints)
@@ -129,7 +134,7 @@ def evaluate_full_frames(est: PoseEstimator, folder: str | Path, modes: tuple[st
         records = []
         for i in idx:
             s = split[i]
-            records.append(_record(est, s, frame_intrinsics(split, s), bgs[i], kp))
+            records.append(_record(est, s, frame_intrinsics(split, s), bgs[i], kp, timing_repeats))
         out[mode] = {**summarise(records, est.cube_mm, min_confidence), "per_frame": records}
     return out
 

@@ -1,9 +1,14 @@
-"""Full-frame figures: the found rate split by the frames' status, counted by hand."""
+"""Full-frame figures: the found rate split by the frames' status, counted by hand; a frame's time, the median of its runs."""
 
 from __future__ import annotations
 
+import time
+
+import numpy as np
+
 from bench.fullframe import _status_cell
-from infer.fullframe_eval import summarise
+from infer.estimator import Estimate
+from infer.fullframe_eval import _record, summarise
 
 
 def _rec(status: str, found: bool, present: bool = True, conf: float = 1.0) -> dict:
@@ -19,3 +24,24 @@ def test_found_by_status_counts_the_frames_with_the_object_of_each_status() -> N
     assert s["found"] == 3 and s["frames_with_object"] == 7 and s["false_positives"] == 1
     assert _status_cell(s) == "in view 2/4, touching 1/2, partly out of view 0/1"
     assert _status_cell({"found": 1}) == "-"  # figures measured before statuses were recorded
+
+
+class _SlowFirst:
+    """An estimator whose first call on a frame takes 40 ms (the machine busy) and later ones 1 ms."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def estimate(self, depth, k, background=None):
+        self.calls += 1
+        time.sleep(0.04 if self.calls == 1 else 0.001)
+        return Estimate(None, reason="none here")
+
+
+def test_a_frames_time_is_the_median_of_its_runs() -> None:
+    sample = {"full": np.zeros((4, 4), np.uint16), "keypoints": np.zeros((2, 3)), "present": np.array(0)}
+    est = _SlowFirst()
+    once = _record(est, sample, None, None, [0, 1])
+    thrice = _record(_SlowFirst(), sample, None, None, [0, 1], repeats=3)
+    assert est.calls == 1 and once["seconds"] >= 0.04
+    assert thrice["seconds"] < 0.02 and not thrice["found"] and not thrice["present"]
