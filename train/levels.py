@@ -32,7 +32,8 @@ class GroupedLinear(nn.Module):
         self.register_buffer("bias", torch.stack([layer.bias.detach() for layer in layers]))  # (m, out)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return (x[..., None, :] @ self.weight)[..., 0, :] + self.bias
+        # one product per layer over the batch, (m, B, in) @ (m, in, out): per sample it would read the weights B times
+        return (x.transpose(0, 1) @ self.weight).transpose(0, 1) + self.bias
 
 
 def grouped_conv(convs: list[nn.Conv2d]) -> nn.Conv2d:
