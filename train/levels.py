@@ -84,7 +84,8 @@ class LevelSeq(nn.Module):
             depth[t] = 0 if p < 0 else depth[p] + 1
         self.levels = [[t for t in range(count) if depth[t] == d] for d in range(max(depth) + 1)]
         self.groups = nn.ModuleDict()
-        widest = {}
+        self.widest: dict[int, int] = {}  # per wide level: the most children a node of it has
+        widest = self.widest
         for sweep in range(seq.sweeps):
             for d, level in enumerate(self.levels):
                 if len(level) > 1:
@@ -135,7 +136,7 @@ class LevelSeq(nn.Module):
         anchor = (g_parent[..., :3, :] @ seq.home_h[[seq.parents[t] for t in level]][..., None])[..., 0]  # (B, m, 3)
         points = (g_t[..., :3, :] @ seq.home_h[level][..., None])[..., 0][:, :, None]  # (B, m, 1 + widest, 3)
         kids = getattr(self, f"kids_{d}")
-        if kids.shape[1]:
+        if self.widest[d]:  # a Python int: the traced graph has no branch
             ext = torch.cat([local, torch.eye(4, dtype=local.dtype).expand(b, 1, 4, 4)], 1)
             moved = g_t[:, :, None, :3, :] @ (ext[:, kids] @ getattr(self, f"kid_home_{d}")[..., None])
             points = torch.cat([points, moved[..., 0]], 2)
