@@ -39,6 +39,11 @@ DETECT_FRAMES = {"mouse": (2000, 300, 11), "fish": (1500, 200, 21), "hand": (150
 # the verifier's training: the mouse's wider and longer (on detect_val: 199 of 227 found against 194 with
 # 2000 steps at width 16, 0 of 73 reported in empty frames with either)
 VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
+# the fish's detector predicts the centre's depth (train.detector.DetectorConfig.depth_head): on the same data and pose runs,
+# test_full found 84 -> 82 of 87, reported in empty frames 1 -> 0 of 13, wrong objects 3 -> 0, mean over found 6.17 -> 3.41 mm;
+# detect_val 147 -> 145 of 151, 2 -> 0 of 49; the sequences 116 -> 117 of 118 without a background, 116 -> 112 with it.
+# The hand's was worse (test_full 77 -> 67 of 90): not used there.
+DETECTOR_ARGS = {"fish": ["depth_head=true"]}
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
 VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures (each step's commit "
                  "is in `results/fullframe/steps.json`; the hand's at `57bae12`, measured again at the commit named above).")
@@ -89,7 +94,7 @@ def detection_steps(obj: str, data: Path, runs: Path, workers: int, kinds: list[
                                             "frames.absent=0.2", "frames.partial=0.1", "shard_size=50", *kinds])
              for i, (split, n) in enumerate((("detect_train", n_train), ("detect_val", n_val)))]
     steps.append(Step(f"{obj}: train detector", ["-m", "train.detector", "--object", obj, "--data", str(data), "--runs", str(runs),
-                                                 "--steps", "6000", "--quiet"]))
+                                                 "--steps", "6000", "--quiet", *DETECTOR_ARGS.get(obj, [])]))
     steps.append(Step(f"{obj}: train verifier", ["-m", "train.verifier", "--run", str(runs / obj / "para-fast"), "--detector",
                                                  str(runs / obj / "detector-fast"), "--data", str(data), "--quiet",
                                                  *VERIFIER_ARGS.get(obj, ["--steps", "2000"])]))

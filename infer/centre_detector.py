@@ -24,7 +24,7 @@ from torch.nn import functional as F
 from infer.detect import DEPTH_RANGE_MM, Detection, Target, floor_margin
 from infer.runtime import Compiled, onnx_cache
 from synth.camera import Intrinsics
-from train.detector import OUT_STRIDE, CentreNet, DetectorConfig, GridMap, decode, grid_input, load_detector, pad4
+from train.detector import OUT_STRIDE, CentreNet, DetectorConfig, GridMap, decode, depth_at, frame_median, grid_input, load_detector, pad4
 
 WINDOW_CELLS = 0.5  # the depth at a peak: over frame pixels within this many grid cells of it
 NEAR_QUANTILE = 25  # ... this percentile of their depths (the body, not the floor beside it)
@@ -131,9 +131,18 @@ class CentreDetector:
             i, j = cells[o].tolist()
             dx, dy = (float(v) for v in out[1:3, i, j].clamp(-0.5, 0.5))
             uv = gm.to_frame((np.array([j + dx, i + dy]) + 0.5) * OUT_STRIDE - 0.5)
-            c = centre_from_peak(depth_mm, k, uv, WINDOW_CELLS * max(gm.sx, gm.sy), self.target.reach.depth)
+            c = self._centre(depth_mm, k, gm, out, i, j, uv)
             if c is not None:
                 yield float(scores[o]), c
+
+    def _centre(self, depth_mm: np.ndarray, k: Intrinsics, gm: GridMap, out: torch.Tensor, i: int, j: int,
+                uv: np.ndarray) -> np.ndarray | None:
+        """The 3D centre (3,) mm of the peak at output cell (i, j), frame pixel ``uv``: at the depth the
+        network predicts there (a run with a depth head), else under the peak (:func:`centre_from_peak`)."""
+        z = depth_at(out, i, j, frame_median(depth_mm, gm), self.cfg)
+        if z is None:
+            return centre_from_peak(depth_mm, k, uv, WINDOW_CELLS * max(gm.sx, gm.sy), self.target.reach.depth)
+        return np.array([(float(uv[0]) - k.cx) / k.fx * z, (float(uv[1]) - k.cy) / k.fy * z, z])
 
     def detect(self, depth_mm: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
         """The object's centre in a full frame (H, W) mm, or not found with a reason."""
@@ -145,7 +154,9 @@ class CentreDetector:
         if score < self.cfg.threshold:
             return Detection(None, f"presence {score:.2f} below the detector's threshold {self.cfg.threshold:.2f}: no object", score=score)
         uv = gm.to_frame(xy)
-        c = centre_from_peak(depth_mm, k, uv, WINDOW_CELLS * max(gm.sx, gm.sy), self.target.reach.depth)
+        width = -(-gm.w // OUT_STRIDE)
+        i, j = divmod(int(torch.argmax(out[0, : -(-gm.h // OUT_STRIDE), :width])), width)  # decode's peak cell
+        c = self._centre(depth_mm, k, gm, out, i, j, uv)
         if c is None:
             return Detection(None, f"no depth around the heatmap's peak at pixel ({uv[0]:.0f}, {uv[1]:.0f})", score=score)
         return Detection(c, score=score)

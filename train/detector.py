@@ -63,6 +63,10 @@ class DetectorConfig:
     threshold: float = 0.5  # presence below this: absent (chosen on the validation split)
     local: str = "farthest"  # the second input channel (grid_input): "farthest" or "closing"
     shift: tuple[float, float] = (-0.1, 0.1)  # training: the first channel shifted by this much (cube units)
+    # a fourth output, the centre's depth, in place of the depth map's under the peak (infer.centre_detector): the fish's
+    # strongest peaks lay over 0.3 cubes off in depth in 36% of test_full frames with it read from the map (the tank's
+    # bottom beside a thin body), 6% with the head; the hand's 12% -> 34% (its nearest surface is the hand). Off by default.
+    depth_head: bool = False
 
     @property
     def window(self) -> int:
@@ -133,7 +137,7 @@ def grid_input(depth_mm: np.ndarray, gm: GridMap, cube_mm: float, clip: float, w
     d = depth_mm[gm.rows[:, None], gm.cols[None, :]].astype(np.float32)
     valid = (d > DEPTH_RANGE_MM[0]) & (d < DEPTH_RANGE_MM[1])
     d = np.where(valid, d, 0).astype(np.float32)
-    med = float(np.median(d[valid])) if valid.any() else 0.0
+    med = grid_median(d, valid)
     rel = np.where(valid, np.clip((d - med) / cube_mm, -clip, clip), 0)
     if local == "closing":
         r = max(1, window // 6)
@@ -144,6 +148,17 @@ def grid_input(depth_mm: np.ndarray, gm: GridMap, cube_mm: float, clip: float, w
         raise ValueError(f"local={local!r}: expected 'farthest' or 'closing'")
     out = np.where(valid & (far > 0), np.clip((d - far) / cube_mm, -clip, 0), 0)
     return np.stack([rel, out, valid]).astype(np.float32)
+
+
+def grid_median(d: np.ndarray, valid: np.ndarray) -> float:
+    """The grid's median valid depth (mm): :func:`grid_input`'s reference, and the depth head's."""
+    return float(np.median(d[valid])) if valid.any() else 0.0
+
+
+def frame_median(depth_mm: np.ndarray, gm: GridMap) -> float:
+    """:func:`grid_median` of a frame on its grid."""
+    d = depth_mm[gm.rows[:, None], gm.cols[None, :]].astype(np.float32)
+    return grid_median(d, (d > DEPTH_RANGE_MM[0]) & (d < DEPTH_RANGE_MM[1]))
 
 
 def centre_target(xy: np.ndarray | None, h: int, w: int, sigma: float) -> tuple[np.ndarray, np.ndarray, tuple[int, int] | None]:
@@ -174,21 +189,21 @@ def _conv(cin: int, cout: int, stride: int = 1, dilation: int = 1) -> nn.Sequent
 
 
 class CentreNet(nn.Module):
-    """(B, 3, H, W) grid input (H, W multiples of 4) -> (B, 3, H/2, W/2) at :data:`OUT_STRIDE`:
-    heatmap logit, offset x, y (output cells). Stride 1, 2 and 4 stages (the last dilated: a
-    receptive field of several cubes, so walls and the floor around a blob count), the stride-4
-    features upsampled onto the stride-2 ones."""
+    """(B, 3, H, W) grid input (H, W multiples of 4) -> (B, outputs, H/2, W/2) at :data:`OUT_STRIDE`:
+    heatmap logit, offset x, y (output cells) and, with 4 outputs, the centre's depth (:func:`depth_at`).
+    Stride 1, 2 and 4 stages (the last dilated: a receptive field of several cubes, so walls and the
+    floor around a blob count), the stride-4 features upsampled onto the stride-2 ones."""
 
-    def __init__(self, width: int = 16):
+    def __init__(self, width: int = 16, outputs: int = 3):
         super().__init__()
         c1, c2, c3 = max(4, width // 2), width, 2 * width
         self.s1 = _conv(3, c1)
         self.s2 = nn.Sequential(_conv(c1, c2, 2), _conv(c2, c2))
         self.s3 = nn.Sequential(_conv(c2, c3, 2), _conv(c3, c3), _conv(c3, c3, dilation=2), _conv(c3, c3, dilation=4))
         self.up, self.mix = nn.Conv2d(c3, c2, 1), _conv(c2, c2)
-        self.head = nn.Conv2d(c2, 3, 1)
+        self.head = nn.Conv2d(c2, outputs, 1)
         with torch.no_grad():
-            self.head.bias.copy_(torch.tensor([-2.19, 0.0, 0.0]))  # CenterNet's prior of 0.1
+            self.head.bias.copy_(torch.tensor([-2.19] + [0.0] * (outputs - 1)))  # CenterNet's prior of 0.1
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b = self.s2(self.s1(x))
@@ -224,6 +239,7 @@ class Grids:
     depths: list[float]
     maps: list[GridMap]
     ks: list[Intrinsics]
+    medians: list[float]  # each frame's grid median (mm): the depth head's reference
 
 
 def load_grids(folder: Path, cfg: DetectorConfig, limit: int | None = None) -> Grids:
@@ -231,7 +247,7 @@ def load_grids(folder: Path, cfg: DetectorConfig, limit: int | None = None) -> G
     split = Split(folder)
     if "full" not in split.keys:
         raise ValueError(f"{folder}: no full frames; render it with full_frame=true")
-    g = Grids([], [], [], [], [])
+    g = Grids([], [], [], [], [], [])
     n = min(limit or len(split), len(split))
     for i in range(n):
         s = split[i]
@@ -243,12 +259,13 @@ def load_grids(folder: Path, cfg: DetectorConfig, limit: int | None = None) -> G
         g.depths.append(z)
         g.maps.append(gm)
         g.ks.append(k)
+        g.medians.append(frame_median(s["full"], gm))
     return g
 
 
 def load_splits(root: Path, names: str, cfg: DetectorConfig) -> Grids:
     """:func:`load_grids` of the comma-separated split ``names`` under ``root``, concatenated."""
-    g = Grids([], [], [], [], [])
+    g = Grids([], [], [], [], [], [])
     for name in names.split(","):
         part = load_grids(root / name, cfg)
         for f in dataclasses.fields(Grids):
@@ -268,7 +285,7 @@ def training_batch(g: Grids, idx: np.ndarray, cfg: DetectorConfig, rng: np.rando
     frames; an arena raised above the lab floor lies far nearer than the median).
     Targets are at the output's resolution (``patch / OUT_STRIDE`` cells)."""
     p, q = cfg.patch, cfg.patch // OUT_STRIDE
-    xs, hs, offs, masks = [], [], [], []
+    xs, hs, offs, masks, dzs = [], [], [], [], []
     for i in idx:
         x, c = g.inputs[i], g.centres[i]
         h, w = x.shape[1:]
@@ -282,7 +299,9 @@ def training_batch(g: Grids, idx: np.ndarray, cfg: DetectorConfig, rng: np.rando
         sx0, sy0 = max(lo_x, 0), max(lo_y, 0)
         sx1, sy1 = min(lo_x + p, w), min(lo_y + p, h)
         img[:, sy0 - lo_y : sy1 - lo_y, sx0 - lo_x : sx1 - lo_x] = x[:, sy0:sy1, sx0:sx1]
-        img[0] += np.float32(rng.uniform(*cfg.shift)) * img[-1]
+        shift = np.float32(rng.uniform(*cfg.shift))
+        img[0] += shift * img[-1]
+        dzs.append(depth_target(g.depths[i], g.medians[i], cfg) + shift if c is not None else 0.0)  # the shift moves the median
         local = None
         if c is not None:
             local = np.array([cx - lo_x, cy - lo_y])
@@ -296,7 +315,19 @@ def training_batch(g: Grids, idx: np.ndarray, cfg: DetectorConfig, rng: np.rando
         img, heat, off, mask = _flip(img, heat, off, mask, rng, cfg.view == "top")
         xs.append(img), hs.append(heat), offs.append(off), masks.append(mask)
     return (torch.from_numpy(np.stack(xs)), torch.from_numpy(np.stack(hs)), torch.from_numpy(np.stack(offs)),
-            torch.from_numpy(np.stack(masks)))
+            torch.from_numpy(np.stack(masks)), torch.tensor(dzs, dtype=torch.float32))
+
+
+def depth_target(z_mm: float, median_mm: float, cfg: DetectorConfig) -> float:
+    """The depth head's target: the centre's depth relative to the grid's median, in cube units (as the first input channel)."""
+    return float(np.clip((z_mm - median_mm) / cfg.cube_mm, -cfg.depth_clip, cfg.depth_clip))
+
+
+def depth_at(out: torch.Tensor, i: int, j: int, median_mm: float, cfg: DetectorConfig) -> float | None:
+    """The centre's depth (mm) that a depth head predicts at output cell (i, j); None without one."""
+    if out.shape[0] < 4:
+        return None
+    return median_mm + cfg.cube_mm * float(out[3, i, j].clamp(-cfg.depth_clip, cfg.depth_clip))
 
 
 def _flip(img, heat, off, mask, rng: np.random.Generator, transpose: bool):
@@ -379,16 +410,18 @@ def train(cfg: DetectorConfig, data: Path, runs: Path, train_split: str = "detec
     if kp is not None and len(kp):
         cfg = dataclasses.replace(cfg, z_ref_mm=float(np.median(kp.mean(1)[:, 2])))
     g, val = load_splits(root, train_split, cfg), load_splits(root, val_split, cfg)
-    model = CentreNet(cfg.width)
+    model = CentreNet(cfg.width, 4 if cfg.depth_head else 3)
     opt, sched = optimizer(model.parameters(), cfg, cfg.steps)
     rng = np.random.default_rng(cfg.seed)
     t0, losses = time.perf_counter(), []
     for step in range(cfg.steps):
         model.train()
-        x, heat, off, mask = training_batch(g, batch_indices(len(g.inputs), cfg.batch, step, cfg.seed), cfg, rng)
+        x, heat, off, mask, dz = training_batch(g, batch_indices(len(g.inputs), cfg.batch, step, cfg.seed), cfg, rng)
         out = model(x)
         l_off = ((out[:, 1:3] - off[:, :, None, None]).abs().sum(1) * mask).sum() / mask.sum().clamp(min=1)
         loss = heat_loss(out[:, 0], heat) + l_off
+        if cfg.depth_head:  # L1 at the centre's cell, as the offsets
+            loss = loss + ((out[:, 3] - dz[:, None, None]).abs() * mask).sum() / mask.sum().clamp(min=1)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -411,7 +444,8 @@ def train(cfg: DetectorConfig, data: Path, runs: Path, train_split: str = "detec
 
 def load_detector(folder: str | Path) -> tuple[DetectorConfig, CentreNet]:
     """(config, network in eval mode) of a detector run folder."""
-    return load_network_run(folder, DetectorConfig, lambda cfg: CentreNet(cfg.width), "cube_cells", "detector", "train.detector")
+    return load_network_run(folder, DetectorConfig, lambda cfg: CentreNet(cfg.width, 4 if cfg.depth_head else 3), "cube_cells",
+                            "detector", "train.detector")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

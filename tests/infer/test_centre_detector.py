@@ -22,6 +22,7 @@ from train.detector import (
     GridMap,
     Grids,
     choose_threshold,
+    frame_median,
     grid_input,
     heat_loss,
     sample_centre,
@@ -79,32 +80,34 @@ def scene(rng: np.random.Generator, present: bool) -> tuple[np.ndarray, np.ndarr
 
 
 def grids(rng: np.random.Generator, n: int, cfg: DetectorConfig) -> tuple[Grids, list[np.ndarray], list[np.ndarray | None]]:
-    g, frames, truths = Grids([], [], [], [], []), [], []
+    g, frames, truths = Grids([], [], [], [], [], []), [], []
     gm = GridMap.of(SMALL, cfg.grid_focal)
     for i in range(n):
         d, c = scene(rng, i % 4 != 0)  # a quarter empty
         s = {"keypoints": np.full((5, 3), np.nan) if c is None else np.tile(c, (5, 1)), "present": np.uint8(c is not None)}
         xy, z = sample_centre(s, SMALL, gm)
         g.inputs.append(grid_input(d, gm, cfg.cube_mm, cfg.depth_clip, cfg.window)), g.centres.append(xy), g.depths.append(z)
-        g.maps.append(gm), g.ks.append(SMALL)
+        g.maps.append(gm), g.ks.append(SMALL), g.medians.append(frame_median(d, gm))
         frames.append(d), truths.append(c)
     return g, frames, truths
 
 
-@pytest.fixture(scope="module")
-def trained() -> tuple[CentreDetector, DetectorConfig]:
+def _train(depth_head: bool) -> tuple[CentreDetector, DetectorConfig]:
     torch.manual_seed(0)
     torch.set_num_threads(1)
-    cfg = DetectorConfig(cube_mm=CUBE, z_ref_mm=750.0, cube_cells=10.0, width=8, patch=44, steps=300, batch=16, lr=1e-2)
+    cfg = DetectorConfig(cube_mm=CUBE, z_ref_mm=750.0, cube_cells=10.0, width=8, patch=44, steps=300, batch=16, lr=1e-2,
+                         depth_head=depth_head)
     rng = np.random.default_rng(0)
     g, _, _ = grids(rng, 96, cfg)
-    model = CentreNet(cfg.width)
+    model = CentreNet(cfg.width, 4 if depth_head else 3)
     opt, sched = optimizer(model.parameters(), cfg, cfg.steps)
     for step in range(cfg.steps):
         model.train()
-        x, heat, off, mask = training_batch(g, batch_indices(len(g.inputs), cfg.batch, step, 0), cfg, rng)
+        x, heat, off, mask, dz = training_batch(g, batch_indices(len(g.inputs), cfg.batch, step, 0), cfg, rng)
         out = model(x)
         loss = heat_loss(out[:, 0], heat) + ((out[:, 1:3] - off[:, :, None, None]).abs().sum(1) * mask).sum() / mask.sum().clamp(min=1)
+        if depth_head:
+            loss = loss + ((out[:, 3] - dz[:, None, None]).abs() * mask).sum() / mask.sum().clamp(min=1)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -115,6 +118,24 @@ def trained() -> tuple[CentreDetector, DetectorConfig]:
     cfg = DetectorConfig(**{**cfg.__dict__, "threshold": thr})
     target = Target("top", CUBE, 0.0, REACH)
     return CentreDetector(cfg, model.eval(), target), cfg
+
+
+@pytest.fixture(scope="module")
+def trained() -> tuple[CentreDetector, DetectorConfig]:
+    return _train(False)
+
+
+def test_a_depth_head_puts_the_centre_at_the_bodys_depth() -> None:
+    """With a depth head the centre's depth is the network's (its target: the keypoints' centroid), not the
+    depth map's under the peak: on unseen scenes within 4 mm of the truth (1.2 mm here), where the head's
+    reference, the frame's median depth (the floor), is 15 mm off: it learned the body's height."""
+    det, cfg = _train(True)
+    _, frames, truths = grids(np.random.default_rng(2), 24, cfg)
+    gm = GridMap.of(SMALL, cfg.grid_focal)
+    found = [(d, c, got) for d, c in zip(frames, truths, strict=True) if c is not None and (got := det.detect(d, SMALL)).found]
+    head = [abs(got.center[2] - c[2]) for _, c, got in found]
+    floor = [abs(frame_median(d, gm) - c[2]) for d, c, _ in found]
+    assert len(found) >= 12 and np.median(head) < 4.0 < np.median(floor), (head, floor)
 
 
 def test_briefly_trained_detector_finds_unseen_bodies_and_rejects_empty_scenes(trained):
