@@ -46,7 +46,8 @@ VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
 DETECTOR_ARGS = {"fish": ["depth_head=true"]}
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
 VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures (each step's commit "
-                 "is in `results/fullframe/steps.json`; the hand's at `57bae12`, measured again at the commit named above).")
+                 "is in `results/fullframe/steps.json`; the hand's at `57bae12`, measured again at the commit named above; the "
+                 "fish's pose runs, detector (with its depth head) and verifier trained again at `addab27` on the same data).")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
@@ -447,8 +448,9 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "Data: `synth all --size small` per object (arenas, "
              "cameras, 10% empty frames, 10% partly out of view in test_full, an edge of the frame cutting their keypoints; no body "
              "through a wall: a draw whose trunk crosses one is drawn again; the mouse trained without mazes), para and seq of the "
-             "fast preset without the roll-in ablation (mouse: para 6000 steps, seq 1000 per stage; fish and hand, to fit the session's "
-             "CPU time: `--para-steps 3000 --seq-steps 500`). Detection: *geometric* is `infer.detect` alone; *proposals + verifier* "
+             "fast preset without the roll-in ablation (mouse and fish: para 6000 steps, seq 1000 per stage, the fish's trained again "
+             "at `addab27`; the hand, to fit the session's CPU time: `--para-steps 3000 --seq-steps 500`). "
+             "Detection: *geometric* is `infer.detect` alone; *proposals + verifier* "
              "is `infer.verify`: the learned centre detector (`train.detector`, 6000 steps on the `detect_train` full frames, 20% "
              "without the object) proposes its 5 strongest peaks, judged strongest first by the verifier (`train.verifier`, "
              "2000 steps on proposals mined from the same frames, the mouse's 5000 at width 24; thresholds chosen on `detect_val`); "
