@@ -42,7 +42,8 @@ VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
 # the fish's detector predicts the centre's depth (train.detector.DetectorConfig.depth_head): on the same data and pose runs,
 # test_full found 84 -> 82 of 87, reported in empty frames 1 -> 0 of 13, wrong objects 3 -> 0, mean over found 6.17 -> 3.41 mm;
 # detect_val 147 -> 145 of 151, 2 -> 0 of 49; the sequences 116 -> 117 of 118 without a background, 116 -> 112 with it.
-# The hand's was worse (test_full 77 -> 67 of 90): not used there.
+# The hand's was worse (test_full 77 -> 67 of 90), the mouse's mixed (test_full 76 -> 77 of 86, detect_val 205 -> 208 of 232,
+# the sequences 83 -> 74 of 93, the held-out mazes 26 -> 28 of 87): not used there.
 DETECTOR_ARGS = {"fish": ["depth_head=true"]}
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
 VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures (each step's commit "
