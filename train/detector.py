@@ -65,7 +65,8 @@ class DetectorConfig:
     shift: tuple[float, float] = (-0.1, 0.1)  # training: the first channel shifted by this much (cube units)
     # a fourth output, the centre's depth, in place of the depth map's under the peak (infer.centre_detector): the fish's
     # strongest peaks lay over 0.3 cubes off in depth in 36% of test_full frames with it read from the map (the tank's
-    # bottom beside a thin body), 6% with the head; the hand's 12% -> 34% (its nearest surface is the hand), the mouse's 5% -> 9%. Off by default.
+    # bottom beside a thin body), 6% with the head; the hand's 12% -> 34% (its nearest surface is the hand), the mouse's
+    # 5% -> 9%. Off by default.
     depth_head: bool = False
 
     @property
