@@ -24,7 +24,19 @@ from torch.nn import functional as F
 from infer.detect import DEPTH_RANGE_MM, Detection, Target, floor_margin
 from infer.runtime import Compiled, onnx_cache
 from synth.camera import Intrinsics
-from train.detector import OUT_STRIDE, CentreNet, DetectorConfig, GridMap, decode, depth_at, frame_median, grid_input, load_detector, pad4
+from train.detector import (
+    OUT_STRIDE,
+    CentreNet,
+    DetectorConfig,
+    GridMap,
+    decode,
+    depth_at,
+    frame_median,
+    grid_input,
+    load_detector,
+    pad4,
+    peak_cell,
+)
 
 WINDOW_CELLS = 0.5  # the depth at a peak: over frame pixels within this many grid cells of it
 NEAR_QUANTILE = 25  # ... this percentile of their depths (the body, not the floor beside it)
@@ -72,11 +84,14 @@ class CentreDetector:
         return cls(cfg, model, target, Path(run), backend)
 
     @torch.no_grad()
-    def heatmap(self, depth_mm: np.ndarray, k: Intrinsics) -> tuple[torch.Tensor, GridMap]:
-        """The network output (3, H', W') on a frame (H, W) mm, and the frame's grid map."""
+    def heatmap(self, depth_mm: np.ndarray, k: Intrinsics) -> tuple[torch.Tensor, GridMap, float | None]:
+        """The network output (3 or 4, H', W') on a frame (H, W) mm, the frame's grid map, and with a
+        depth head the frame's median depth (its reference; None without one)."""
         gm = GridMap.of(k, self.cfg.grid_focal)
-        x = pad4(torch.from_numpy(grid_input(depth_mm, gm, self.cfg.cube_mm, self.cfg.depth_clip, self.cfg.window, self.cfg.local))[None])
-        return self.net(x)[0], gm
+        med = frame_median(depth_mm, gm) if self.cfg.depth_head else None
+        cfg = self.cfg
+        x = pad4(torch.from_numpy(grid_input(depth_mm, gm, cfg.cube_mm, cfg.depth_clip, cfg.window, cfg.local, med))[None])
+        return self.net(x)[0], gm, med
 
     def moving(self, depth_mm: np.ndarray, background: np.ndarray, k: Intrinsics, gm: GridMap, shape: tuple[int, int]) -> torch.Tensor:
         """Output cells (H', W') where the frame is nearer than ``background`` by more than the noise,
@@ -97,16 +112,17 @@ class CentreDetector:
         out[: small.shape[0], : small.shape[1]] = small
         return torch.from_numpy(out)
 
-    def scored(self, depth_mm: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> tuple[torch.Tensor, GridMap] | str:
-        """The network output (3, H', W') with the heatmap's logits pushed to -30 where nothing moved
-        (with a ``background``), and the grid map; or why there is nothing to look at."""
-        out, gm = self.heatmap(depth_mm, k)
+    def scored(self, depth_mm: np.ndarray, k: Intrinsics,
+               background: np.ndarray | None = None) -> tuple[torch.Tensor, GridMap, float | None] | str:
+        """:meth:`heatmap`'s output with the heatmap's logits pushed to -30 where nothing moved (with a
+        ``background``), the grid map and the median; or why there is nothing to look at."""
+        out, gm, med = self.heatmap(depth_mm, k)
         if background is None:
-            return out, gm
+            return out, gm, med
         fg = self.moving(depth_mm, background, k, gm, tuple(out.shape[1:]))
         if not fg.any():
             return "nothing nearer than the background (by more than the noise)"
-        return torch.cat([torch.where(fg > 0, out[:1], torch.full_like(out[:1], -30.0)), out[1:]]), gm
+        return torch.cat([torch.where(fg > 0, out[:1], torch.full_like(out[:1], -30.0)), out[1:]]), gm, med
 
     def peaks(self, depth_mm: np.ndarray, k: Intrinsics, background: np.ndarray | None = None, top: int = 5,
               min_score: float = 0.02) -> list[tuple[float, np.ndarray]]:
@@ -121,7 +137,7 @@ class CentreDetector:
         got = self.scored(depth_mm, k, background)
         if isinstance(got, str):
             return
-        out, gm = got
+        out, gm, med = got
         heat = torch.sigmoid(out[0, : -(-gm.h // OUT_STRIDE), : -(-gm.w // OUT_STRIDE)])
         r = PEAK_CELLS
         is_peak = (heat == F.max_pool2d(heat[None, None], 2 * r + 1, 1, r)[0, 0]) & (heat >= min_score)
@@ -131,15 +147,13 @@ class CentreDetector:
             i, j = cells[o].tolist()
             dx, dy = (float(v) for v in out[1:3, i, j].clamp(-0.5, 0.5))
             uv = gm.to_frame((np.array([j + dx, i + dy]) + 0.5) * OUT_STRIDE - 0.5)
-            c = self._centre(depth_mm, k, gm, out, i, j, uv)
+            c = self._centre(depth_mm, k, gm, depth_at(out, i, j, med, self.cfg), uv)
             if c is not None:
                 yield float(scores[o]), c
 
-    def _centre(self, depth_mm: np.ndarray, k: Intrinsics, gm: GridMap, out: torch.Tensor, i: int, j: int,
-                uv: np.ndarray) -> np.ndarray | None:
-        """The 3D centre (3,) mm of the peak at output cell (i, j), frame pixel ``uv``: at the depth the
-        network predicts there (a run with a depth head), else under the peak (:func:`centre_from_peak`)."""
-        z = depth_at(out, i, j, frame_median(depth_mm, gm), self.cfg)
+    def _centre(self, depth_mm: np.ndarray, k: Intrinsics, gm: GridMap, z: float | None, uv: np.ndarray) -> np.ndarray | None:
+        """The 3D centre (3,) mm of a peak at frame pixel ``uv``: at depth ``z`` mm where the network
+        predicts one (:func:`train.detector.depth_at`), else under the peak (:func:`centre_from_peak`)."""
         if z is None:
             return centre_from_peak(depth_mm, k, uv, WINDOW_CELLS * max(gm.sx, gm.sy), self.target.reach.depth)
         return np.array([(float(uv[0]) - k.cx) / k.fx * z, (float(uv[1]) - k.cy) / k.fy * z, z])
@@ -149,14 +163,13 @@ class CentreDetector:
         got = self.scored(depth_mm, k, background)
         if isinstance(got, str):
             return Detection(None, got)
-        out, gm = got
+        out, gm, med = got
         score, xy = decode(out, gm.h, gm.w)
         if score < self.cfg.threshold:
             return Detection(None, f"presence {score:.2f} below the detector's threshold {self.cfg.threshold:.2f}: no object", score=score)
         uv = gm.to_frame(xy)
-        width = -(-gm.w // OUT_STRIDE)
-        i, j = divmod(int(torch.argmax(out[0, : -(-gm.h // OUT_STRIDE), :width])), width)  # decode's peak cell
-        c = self._centre(depth_mm, k, gm, out, i, j, uv)
+        _, i, j = peak_cell(out, gm.h, gm.w)  # decode's peak
+        c = self._centre(depth_mm, k, gm, depth_at(out, i, j, med, self.cfg), uv)
         if c is None:
             return Detection(None, f"no depth around the heatmap's peak at pixel ({uv[0]:.0f}, {uv[1]:.0f})", score=score)
         return Detection(c, score=score)

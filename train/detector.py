@@ -128,17 +128,18 @@ class GridMap:
 
 
 def grid_input(depth_mm: np.ndarray, gm: GridMap, cube_mm: float, clip: float, window: int,
-               local: str = "farthest") -> np.ndarray:
+               local: str = "farthest", median: float | None = None) -> np.ndarray:
     """The network input (3, h, w) float32 of a frame (H, W) mm, in cube units, 0 where invalid:
     depth minus the frame's median valid depth, clipped to +-``clip``; how far a pixel stands out
     of what lies around it, clipped to [-``clip``, 0]: ``local`` "farthest": depth minus the
     farthest valid depth within ``window`` cells (a grey dilation), "closing": minus the grey
     closing of the depth by a disk of ``window`` // 3 cells (the surface a body narrower than the
-    disk stands on: a maze arm, not the lab floor beside it); the valid mask."""
+    disk stands on: a maze arm, not the lab floor beside it); the valid mask. ``median``: the
+    frame's :func:`frame_median` where the caller has it already (the depth head's reference)."""
     d = depth_mm[gm.rows[:, None], gm.cols[None, :]].astype(np.float32)
     valid = (d > DEPTH_RANGE_MM[0]) & (d < DEPTH_RANGE_MM[1])
     d = np.where(valid, d, 0).astype(np.float32)
-    med = grid_median(d, valid)
+    med = grid_median(d, valid) if median is None else median
     rel = np.where(valid, np.clip((d - med) / cube_mm, -clip, clip), 0)
     if local == "closing":
         r = max(1, window // 6)
@@ -228,6 +229,17 @@ def heat_loss(logit: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return (pos_loss + neg_loss) / pos.sum().clamp(min=1)
 
 
+def detector_loss(out: torch.Tensor, heat: torch.Tensor, off: torch.Tensor, mask: torch.Tensor, dz: torch.Tensor,
+                  depth_head: bool) -> torch.Tensor:
+    """The training loss of a batch (:func:`training_batch`'s targets): :func:`heat_loss`, plus the L1 of
+    the sub-cell offset and (``depth_head``) of the depth at the centre's cell."""
+    n = mask.sum().clamp(min=1)
+    loss = heat_loss(out[:, 0], heat) + ((out[:, 1:3] - off[:, :, None, None]).abs().sum(1) * mask).sum() / n
+    if depth_head:
+        loss = loss + ((out[:, 3] - dz[:, None, None]).abs() * mask).sum() / n
+    return loss
+
+
 # --- data ---------------------------------------------------------------------------------------
 
 @dataclass
@@ -255,12 +267,13 @@ def load_grids(folder: Path, cfg: DetectorConfig, limit: int | None = None) -> G
         k = Intrinsics.from_array(s["frame_intrinsics"])
         gm = GridMap.of(k, cfg.grid_focal)
         xy, z = sample_centre(s, k, gm)
-        g.inputs.append(grid_input(s["full"], gm, cfg.cube_mm, cfg.depth_clip, cfg.window, cfg.local))
+        med = frame_median(s["full"], gm)
+        g.inputs.append(grid_input(s["full"], gm, cfg.cube_mm, cfg.depth_clip, cfg.window, cfg.local, med))
         g.centres.append(xy)
         g.depths.append(z)
         g.maps.append(gm)
         g.ks.append(k)
-        g.medians.append(frame_median(s["full"], gm))
+        g.medians.append(med)
     return g
 
 
@@ -324,9 +337,10 @@ def depth_target(z_mm: float, median_mm: float, cfg: DetectorConfig) -> float:
     return float(np.clip((z_mm - median_mm) / cfg.cube_mm, -cfg.depth_clip, cfg.depth_clip))
 
 
-def depth_at(out: torch.Tensor, i: int, j: int, median_mm: float, cfg: DetectorConfig) -> float | None:
-    """The centre's depth (mm) that a depth head predicts at output cell (i, j); None without one."""
-    if out.shape[0] < 4:
+def depth_at(out: torch.Tensor, i: int, j: int, median_mm: float | None, cfg: DetectorConfig) -> float | None:
+    """The centre's depth (mm) that a depth head predicts at output cell (i, j), given the frame's
+    median (:func:`frame_median`); None without a depth head."""
+    if median_mm is None or out.shape[0] < 4:
         return None
     return median_mm + cfg.cube_mm * float(out[3, i, j].clamp(-cfg.depth_clip, cfg.depth_clip))
 
@@ -346,12 +360,18 @@ def _flip(img, heat, off, mask, rng: np.random.Generator, transpose: bool):
 
 # --- decoding and the threshold -----------------------------------------------------------------
 
+def peak_cell(out: torch.Tensor, h: int, w: int) -> tuple[torch.Tensor, int, int]:
+    """(the heatmap (H', W') in [0, 1] without the padding, the row and column of its peak) of one
+    network output for a grid of ``h`` x ``w`` cells."""
+    heat = torch.sigmoid(out[0, : -(-h // OUT_STRIDE), : -(-w // OUT_STRIDE)])
+    i, j = divmod(int(torch.argmax(heat)), heat.shape[1])
+    return heat, i, j
+
+
 def decode(out: torch.Tensor, h: int, w: int) -> tuple[float, np.ndarray]:
     """(presence score: the heatmap's peak in [0, 1], the peak's grid point (2,) with its sub-cell
     offset) of one network output (3, H', W') for a grid of ``h`` x ``w`` cells (the rest is padding)."""
-    heat = torch.sigmoid(out[0, : -(-h // OUT_STRIDE), : -(-w // OUT_STRIDE)])
-    flat = int(torch.argmax(heat))
-    i, j = divmod(flat, heat.shape[1])
+    heat, i, j = peak_cell(out, h, w)
     dx, dy = (float(v) for v in out[1:3, i, j].clamp(-0.5, 0.5))
     return float(heat[i, j]), (np.array([j + dx, i + dy]) + 0.5) * OUT_STRIDE - 0.5
 
@@ -418,11 +438,7 @@ def train(cfg: DetectorConfig, data: Path, runs: Path, train_split: str = "detec
     for step in range(cfg.steps):
         model.train()
         x, heat, off, mask, dz = training_batch(g, batch_indices(len(g.inputs), cfg.batch, step, cfg.seed), cfg, rng)
-        out = model(x)
-        l_off = ((out[:, 1:3] - off[:, :, None, None]).abs().sum(1) * mask).sum() / mask.sum().clamp(min=1)
-        loss = heat_loss(out[:, 0], heat) + l_off
-        if cfg.depth_head:  # L1 at the centre's cell, as the offsets
-            loss = loss + ((out[:, 3] - dz[:, None, None]).abs() * mask).sum() / mask.sum().clamp(min=1)
+        loss = detector_loss(model(x), heat, off, mask, dz, cfg.depth_head)
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from skeletons.lie import exp_bounded, transform_points
-from train.models import MOTION_BOUND, STATE_BOUND, Seq, Stage, local_motion, patch_grid
+from train.models import STATE_BOUND, Seq, Stage, local_motion, patch_grid
 
 
 class GroupedLinear(nn.Module):
@@ -84,20 +84,18 @@ class LevelSeq(nn.Module):
             depth[t] = 0 if p < 0 else depth[p] + 1
         self.levels = [[t for t in range(count) if depth[t] == d] for d in range(max(depth) + 1)]
         self.groups = nn.ModuleDict()
-        self.widest: dict[int, int] = {}  # per wide level: the most children a node of it has
-        widest = self.widest
+        self.widest = {d: max(len(seq.children_of[t]) for t in level)  # per wide level: the most children a node of it has
+                       for d, level in enumerate(self.levels) if len(level) > 1}
         for sweep in range(seq.sweeps):
-            for d, level in enumerate(self.levels):
-                if len(level) > 1:
-                    self.groups[f"{sweep}_{d}"] = GroupedStages([seq.stages[sweep * count + t] for t in level])
-                    widest[d] = max(len(seq.children_of[t]) for t in level)
+            for d in self.widest:
+                self.groups[f"{sweep}_{d}"] = GroupedStages([seq.stages[sweep * count + t] for t in self.levels[d]])
         order = [t for level in self.levels for t in level]  # the nodes as forward() stacks them, level by level
         self.node_at = [order.index(t) for t in range(count)]
         for d, level in enumerate(self.levels[1:], 1):
             self.register_buffer(f"parent_at_{d}", torch.tensor([order.index(seq.parents[t]) for t in level]), persistent=False)
         # per wide level: each node's children (padded with the identity's index, count) and the home points they move
         # (padded with the node's own: a padded point is the node's keypoint, and its weights are zero)
-        for d, k in widest.items():
+        for d, k in self.widest.items():
             level = self.levels[d]
             idx = [seq.children_of[t] + [count] * (k - len(seq.children_of[t])) for t in level]
             home = [[seq.home_h[c] if c < count else seq.home_h[t] for c in row] for t, row in zip(level, idx, strict=True)]
@@ -144,15 +142,13 @@ class LevelSeq(nn.Module):
         grid = patch_grid(anchor.reshape(-1, 3), center[:, None].expand(b, m, 3).reshape(-1, 3), seq.cube_mm, seq.patch, seq.px)
         pix = nn.functional.grid_sample(image, grid.reshape(b, m * seq.px, seq.px, 2), mode="nearest", padding_mode="border",
                                         align_corners=False).reshape(b, m, seq.px, seq.px)
-        z = anchor[..., 2:3, None]
-        patches = torch.where(pix < 1, ((pix - z) / seq.patch).clamp(-1, 1), pix)
-        eta = MOTION_BOUND * torch.tanh(seq.scale * stages(patches, state) / MOTION_BOUND)
+        eta = seq.motion(stages(seq.recentred(pix, anchor[..., 2:3, None]), state))
         new = lt @ exp_bounded(local_motion(g_t, eta, anchor))
         return new, g_parent @ new
 
 
 def levelled(model: nn.Module) -> nn.Module:
     """A seq network as :class:`LevelSeq` where its tree has a level of several nodes; any other as it is."""
-    if isinstance(model, Seq) and any(list(model.parents).count(p) > 1 for p in set(model.parents)):
+    if isinstance(model, Seq) and any(len(children) > 1 for children in model.children_of):
         return LevelSeq(model).eval()
     return model

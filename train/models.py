@@ -319,9 +319,17 @@ class Seq(nn.Module):
 
     def patch_at(self, image: torch.Tensor, center: torch.Tensor, anchor: torch.Tensor) -> torch.Tensor:
         """The local patch around normalised points (B, 3), depth re-centred on them."""
-        patch = self.patch_pixels(image, center, anchor)
-        recentred = ((patch - anchor[:, 2:3, None, None]) / self.patch).clamp(-1, 1)
-        return torch.where(patch < 1, recentred, patch)
+        return self.recentred(self.patch_pixels(image, center, anchor), anchor[:, 2:3, None, None])
+
+    def recentred(self, patch: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
+        """Patch pixels re-centred on their anchors' ``depth`` (broadcast against ``patch``), in patch
+        units and clipped to [-1, 1]; background (1) stays background."""
+        return torch.where(patch < 1, ((patch - depth) / self.patch).clamp(-1, 1), patch)
+
+    def motion(self, raw: torch.Tensor) -> torch.Tensor:
+        """A stage's raw output (..., 6) as its motion: scaled, and bounded to :data:`MOTION_BOUND` per
+        component (linear below it)."""
+        return MOTION_BOUND * torch.tanh(self.scale * raw / MOTION_BOUND)
 
     def keypoint(self, k: int) -> int:
         """The keypoint that stage k refines: sweep after sweep, each in kinematic order."""
@@ -339,7 +347,7 @@ class Seq(nn.Module):
         if kids:
             points = torch.cat([points, (g_t[:, None, :3, :] @ (local[:, kids] @ home[kids][..., None]))[..., 0]], 1)
         state = ((points - anchor[:, None]) / self.patch).flatten(1).clamp(-STATE_BOUND, STATE_BOUND)
-        eta = MOTION_BOUND * torch.tanh(self.scale * self.stages[k](self.patch_at(image, center, anchor), state) / MOTION_BOUND)
+        eta = self.motion(self.stages[k](self.patch_at(image, center, anchor), state))
         return lt @ exp_bounded(local_motion(g_t, eta, anchor))  # |omega| <= sqrt(3): eta's rotation is tanh-bounded
 
     def step(self, image: torch.Tensor, center: torch.Tensor, local: torch.Tensor, k: int) -> torch.Tensor:

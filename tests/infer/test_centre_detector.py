@@ -22,9 +22,9 @@ from train.detector import (
     GridMap,
     Grids,
     choose_threshold,
+    detector_loss,
     frame_median,
     grid_input,
-    heat_loss,
     sample_centre,
     training_batch,
     validate,
@@ -104,10 +104,7 @@ def _train(depth_head: bool) -> tuple[CentreDetector, DetectorConfig]:
     for step in range(cfg.steps):
         model.train()
         x, heat, off, mask, dz = training_batch(g, batch_indices(len(g.inputs), cfg.batch, step, 0), cfg, rng)
-        out = model(x)
-        loss = heat_loss(out[:, 0], heat) + ((out[:, 1:3] - off[:, :, None, None]).abs().sum(1) * mask).sum() / mask.sum().clamp(min=1)
-        if depth_head:
-            loss = loss + ((out[:, 3] - dz[:, None, None]).abs() * mask).sum() / mask.sum().clamp(min=1)
+        loss = detector_loss(model(x), heat, off, mask, dz, depth_head)
         opt.zero_grad()
         loss.backward()
         opt.step()
