@@ -20,6 +20,7 @@ from synth import arenas
 from synth.arenas import STATUS, TopArena
 from synth.render import Frame, SampleMaker, Sensor, TopContext
 from synth.sampling import Draw, align, front_angles, front_rotation, sample_draw, sample_q, sample_shape
+from synth.settings import SynthSettings
 
 RENDER_CHUNK = 8  # frames rendered per batch (full frames are large)
 TAU = 0.25  # seconds: time constant of each of the two smoothing filters
@@ -96,6 +97,88 @@ def _along_arm(arena: TopArena, xy: np.ndarray, heading: float, turn: float) -> 
     return -3.0 * ((heading - axis + math.pi / 2) % math.pi - math.pi / 2)  # to the nearer of the axis' two ways
 
 
+@dataclass
+class _Room:
+    """Where a top-view walker may be: the arena's free regions and the camera's view; in a maze, the
+    arms' floor at the trunk's half-width from the walls, for the trunk's front and back as well."""
+
+    maker: SampleMaker
+    sensor: Sensor
+    ctx: TopContext
+    front: float
+    back: float
+    side: float
+
+    @property
+    def maze(self) -> bool:
+        return "arm_angles" in self.ctx.arena.meta
+
+    def ok(self, p: np.ndarray, tol: float = 0.01) -> bool:
+        arena = self.ctx.arena
+        inside = arenas.on_arms(arena, p, self.side) if self.maze else arena.inside(p, tol)
+        return inside and self.maker._in_view(self.sensor.k, self.ctx, p)
+
+    def fits(self, p: np.ndarray, heading: float) -> bool:
+        u = np.array([math.cos(heading), math.sin(heading)])
+        arena = self.ctx.arena
+        return not self.maze or (arenas.on_arms(arena, p + self.front * u, self.side) and arenas.on_arms(arena, p - self.back * u, self.side))
+
+    def start(self, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+        """A starting spot and heading where the body fits (the last of 50 draws if none does)."""
+        for _ in range(50):
+            xy, heading = arenas.sample_spot(rng, self.ctx.arena)
+            if self.ok(xy) and self.fits(xy, heading):
+                break
+        return xy, heading
+
+
+def _segment_goals(rng: np.random.Generator, b: str, s: SynthSettings, body: float,
+                   gaps: tuple[float, float]) -> tuple[float, float, float, float]:
+    """A behaviour segment's goals: turn (radians), speed (m/s), rear (degrees), height above the floor."""
+    v = rng.uniform(*s.sequence.speed) * body
+    turn = {"turn": rng.choice([-1, 1]) * math.radians(rng.uniform(90, 180))}.get(b, rng.normal(0, 0.6))
+    speed = {"walk": v, "cruise": v, "burst": 2 * v, "turn": 0.15 * v}.get(b, 0.0)
+    rear = rng.uniform(*s.arena.rodent.rear_deg) if b == "rear" else 0.0
+    return turn, speed, rear, rng.uniform(min(gaps), max(gaps))
+
+
+def _steering(room: _Room, xy: np.ndarray, heading: float, speed_now: float, goals: tuple[float, float], body: float,
+              backing: bool, new_segment: bool) -> tuple[float, float, bool]:
+    """This frame's turn and speed goals and whether the walker backs out of a maze arm: in an arm it follows
+    the arm (at the junction the turn is free: that is where a mouse picks its next arm); about to leave the
+    arena or the view it slows and turns towards the middle; at an arm's end too narrow to turn in it backs
+    out until the junction or its next behaviour (a real mouse curls round; this body cannot)."""
+    arena = room.ctx.arena
+    goal_turn, goal_speed = goals
+    if room.maze:
+        goal_turn = _along_arm(arena, xy, heading, goal_turn)
+    ahead = xy + 0.6 * max(speed_now, 0.3 * body) * np.array([math.cos(heading), math.sin(heading)])
+    if not (room.ok(ahead) and room.fits(ahead, heading)):
+        goal_turn = 3.0 * np.sign(_steer(heading, xy, np.zeros(2)) or 1.0)
+        goal_speed = 0.2 * goals[1]
+        backing = backing or not room.fits(xy, heading + 0.3 * np.sign(goal_turn))
+    if backing and (_in_arm(arena, xy) is None or new_segment):
+        backing = False
+    if backing:
+        goal_turn, goal_speed = _along_arm(arena, xy, heading, 0.0), -0.3 * body
+    return goal_turn, goal_speed, backing
+
+
+def _fish_tail(q: np.ndarray, yaw: list[int], lim: np.ndarray, phase: float, v: float, w: float, body: float) -> None:
+    """A tail wave travelling backwards, stronger with speed (``v``), plus a bend into turns (``w``), in place."""
+    j = np.linspace(0, 1, len(yaw))
+    amp = 0.6 * j**1.5 * (0.3 + 0.7 * min(1.0, v / (2 * body)))
+    q[yaw] = amp * np.sin(phase - 2 * math.pi * 0.9 * j) * lim[yaw, 1] + np.clip(w / 3, -1, 1) * 0.4 * lim[yaw, 1]
+
+
+def _mouse_gait(q: np.ndarray, yaw: list[int], pitch: list[int], lim: np.ndarray, phase: float, v: float, body: float,
+                bend: float, groom: float, t: int, dt: float) -> None:
+    """Gait on the yaw joints while walking, a curled head while grooming (``groom`` in [0, 1]) at frame ``t``, in place."""
+    q[yaw] += bend * 0.15 * min(1.0, v / body) * np.sin(phase + np.arange(len(yaw))) * lim[yaw, 1]
+    head = pitch[: max(1, len(pitch) // 2)]
+    q[head] += groom * (0.7 * lim[head, 1] + 0.05 * np.sin(2 * math.pi * 5 * t * dt))
+
+
 def top_motion(rng: np.random.Generator, maker: SampleMaker, sensor: Sensor, ctx: TopContext, n: int,
                scale: float) -> dict[str, np.ndarray]:
     """Per frame: floor position (n, 2), heading (n,), rear angle (n,) degrees, joint values (n, D) and
@@ -109,68 +192,39 @@ def top_motion(rng: np.random.Generator, maker: SampleMaker, sensor: Sensor, ctx
     kinds = ({"cruise": 0.5, "burst": 0.1, "glide": 0.2, "turn": 0.2} if fish else
              {"walk": 0.45, "turn": 0.2, "still": 0.1, "rear": 0.15, "groom": 0.1})
     behaviour = _segments(rng, n, fps, kinds)
-    maze = "arm_angles" in arena.meta
-    front, back, side = (scale * f for f in maker.footprint)  # a maze's walls stay this far from the body's axis
-
-    def ok(p: np.ndarray, tol: float = 0.01) -> bool:  # within the free regions (a maze: its arms' floor) and in view
-        return (arenas.on_arms(arena, p, side) if maze else arena.inside(p, tol)) and maker._in_view(sensor.k, ctx, p)
-
-    def fits(p: np.ndarray, heading: float) -> bool:  # mazes: the trunk's front and back on the arms' floor too
-        u = np.array([math.cos(heading), math.sin(heading)])
-        return not maze or (arenas.on_arms(arena, p + front * u, side) and arenas.on_arms(arena, p - back * u, side))
-
-    for _ in range(50):
-        xy, heading = arenas.sample_spot(rng, arena)
-        if ok(xy) and fits(xy, heading):
-            break
+    room = _Room(maker, sensor, ctx, *(scale * f for f in maker.footprint))
+    xy, heading = room.start(rng)
     pitch = [i for i, d in enumerate(maker.skel.dof_names) if d.endswith("_pitch")]
     yaw = [i for i, d in enumerate(maker.skel.dof_names) if d.endswith("_yaw")]
     lim = maker.skel.limits.numpy()
     base = keyposes(rng, maker, n, fps, 1.0) * 0.5
     bend = 1.0  # a maze arm leaves the spine this share of its sideways bend: what the arm's width has room for
-    if maze:
-        bend = float(np.clip((arena.meta["arm_width"] / 2 - side) / (0.5 * front), 0.0, 1.0))
+    if room.maze:
+        bend = float(np.clip((arena.meta["arm_width"] / 2 - room.side) / (0.5 * room.front), 0.0, 1.0))
         base[:, yaw] *= bend
-    gap_lo, gap_hi = maker.gap(rng, arena), maker.gap(rng, arena)
-    state = Smooth.at([0.0, 0.0, 0.0, 0.0, gap_lo])  # speed, turn rate, rear, groom, height
-    phase, rear_goal, turn_goal, backing = 0.0, 0.0, 0.0, False
+    gaps = maker.gap(rng, arena), maker.gap(rng, arena)
+    state = Smooth.at([0.0, 0.0, 0.0, 0.0, gaps[0]])  # speed, turn rate, rear, groom, height
+    phase, backing = 0.0, False
     out = {k: [] for k in ("xy", "heading", "rear", "q", "height")}
     for t in range(n):
         b = behaviour[t]
-        if t == 0 or b != behaviour[t - 1]:  # a new segment: new goals
-            v = rng.uniform(*s.sequence.speed) * body
-            turn_goal = {"turn": rng.choice([-1, 1]) * math.radians(rng.uniform(90, 180))}.get(b, rng.normal(0, 0.6))
-            speed_goal = {"walk": v, "cruise": v, "burst": 2 * v, "turn": 0.15 * v}.get(b, 0.0)
-            rear_goal = rng.uniform(*s.arena.rodent.rear_deg) if b == "rear" else 0.0
-            height_goal = rng.uniform(min(gap_lo, gap_hi), max(gap_lo, gap_hi))
-        goal_turn, goal_speed = turn_goal, speed_goal
-        if maze:  # in an arm, along the arm (at the junction the turn is free: that is where a mouse picks its next arm)
-            goal_turn = _along_arm(arena, xy, heading, goal_turn)
-        ahead = xy + 0.6 * max(state.value[0], 0.3 * body) * np.array([math.cos(heading), math.sin(heading)])
-        if not (ok(ahead) and fits(ahead, heading)):  # about to leave the arena or the view: slow down, turn towards its middle
-            goal_turn = 3.0 * np.sign(_steer(heading, xy, np.zeros(2)) or 1.0)
-            goal_speed = 0.2 * speed_goal
-            backing = backing or not fits(xy, heading + 0.3 * np.sign(goal_turn))  # an arm's end, too narrow to turn in
-        if backing and (_in_arm(arena, xy) is None or (t > 0 and b != behaviour[t - 1])):
-            backing = False  # back at the junction, where it may turn (or it does something else)
-        if backing:  # back out of the arm (a real mouse curls round; this body cannot)
-            goal_turn, goal_speed = _along_arm(arena, xy, heading, 0.0), -0.3 * body
+        new_segment = t > 0 and b != behaviour[t - 1]
+        if t == 0 or new_segment:
+            turn_goal, speed_goal, rear_goal, height_goal = _segment_goals(rng, b, s, body, gaps)
+        goal_turn, goal_speed, backing = _steering(room, xy, heading, state.value[0], (turn_goal, speed_goal), body,
+                                                   backing, new_segment)
         v, w, rear, groom, height = state.step([goal_speed, goal_turn, rear_goal, float(b == "groom"), height_goal], a)
-        if fits(xy, heading + w * dt):  # in an arm a turn waits until the body fits (at the junction)
+        if room.fits(xy, heading + w * dt):  # in an arm a turn waits until the body fits (at the junction)
             heading += w * dt
         step = xy + v * dt * np.array([math.cos(heading), math.sin(heading)])
-        xy = step if ok(step, 0.03) and fits(step, heading) else xy  # steering keeps it inside; this only stops runaways
+        xy = step if room.ok(step, 0.03) and room.fits(step, heading) else xy  # steering keeps it inside; this only stops runaways
         q = base[t].copy()
-        if fish:  # a tail wave travelling backwards, stronger with speed, plus a bend into turns
+        if fish:
             phase += 2 * math.pi * float(np.clip(2 + 3 * v / body, 2, 8)) * dt
-            j = np.linspace(0, 1, len(yaw))
-            amp = 0.6 * j**1.5 * (0.3 + 0.7 * min(1.0, v / (2 * body)))
-            q[yaw] = amp * np.sin(phase - 2 * math.pi * 0.9 * j) * lim[yaw, 1] + np.clip(w / 3, -1, 1) * 0.4 * lim[yaw, 1]
-        else:  # gait on the yaw joints while walking, a curled head while grooming
+            _fish_tail(q, yaw, lim, phase, v, w, body)
+        else:
             phase += 2 * math.pi * 3.0 * dt
-            q[yaw] += bend * 0.15 * min(1.0, v / body) * np.sin(phase + np.arange(len(yaw))) * lim[yaw, 1]
-            head = pitch[: max(1, len(pitch) // 2)]
-            q[head] += groom * (0.7 * lim[head, 1] + 0.05 * np.sin(2 * math.pi * 5 * t * dt))
+            _mouse_gait(q, yaw, pitch, lim, phase, v, body, bend, groom, t, dt)
         out["xy"].append(xy.copy())
         out["heading"].append(heading)
         out["rear"].append(0.0 if fish else rear)
