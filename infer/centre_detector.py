@@ -19,6 +19,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from torch import nn
 from torch.nn import functional as F
 
 from infer.detect import DEPTH_RANGE_MM, Detection, Target, floor_margin
@@ -26,7 +27,6 @@ from infer.runtime import Compiled, onnx_cache
 from synth.camera import Intrinsics
 from train.detector import (
     OUT_STRIDE,
-    CentreNet,
     DetectorConfig,
     GridMap,
     decode,
@@ -65,7 +65,7 @@ class CentreDetector:
     """A trained detector run and the target it looks for (inward depth from its reach)."""
 
     cfg: DetectorConfig
-    model: CentreNet
+    model: nn.Module
     target: Target
     run: Path | None = None
     backend: str = "onnxruntime"  # what runs the network (:mod:`infer.runtime`)

@@ -68,6 +68,14 @@ class DetectorConfig:
     # bottom beside a thin body), 6% with the head; the hand's 12% -> 34% (its nearest surface is the hand), the mouse's
     # 5% -> 9%. Off by default.
     depth_head: bool = False
+    # copies trained alike from seeds seed, seed + 1, ..., their outputs averaged: two trainings of one mouse detector on the
+    # same frames found 71 and 76 of test_full's 86 frames with the object (the same verifier), the pair of them 79
+    members: int = 1
+
+    @property
+    def outputs(self) -> int:
+        """Output channels: heatmap logit, offset x, y and (``depth_head``) the centre's depth."""
+        return 4 if self.depth_head else 3
 
     @property
     def window(self) -> int:
@@ -211,6 +219,26 @@ class CentreNet(nn.Module):
         b = self.s2(self.s1(x))
         c = self.s3(b)
         return self.head(self.mix(b + self.up(F.interpolate(c, scale_factor=2.0, mode="nearest"))))
+
+
+class Members(nn.Module):
+    """Several :class:`CentreNet` trained alike, their outputs averaged (an ensemble: each training
+    misses other frames)."""
+
+    def __init__(self, nets: Sequence[nn.Module]):
+        super().__init__()
+        self.nets = nn.ModuleList(nets)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.stack([net(x) for net in self.nets]).mean(0)
+
+
+def build(cfg: DetectorConfig) -> nn.Module:
+    """The network of a run: one :class:`CentreNet`, or :class:`Members` of ``cfg.members``."""
+    if cfg.members < 1:
+        raise ValueError(f"detector setting members={cfg.members}: expected at least 1")
+    nets = [CentreNet(cfg.width, cfg.outputs) for _ in range(cfg.members)]
+    return nets[0] if cfg.members == 1 else Members(nets)
 
 
 def pad4(x: torch.Tensor) -> torch.Tensor:
@@ -424,16 +452,37 @@ def train(cfg: DetectorConfig, data: Path, runs: Path, train_split: str = "detec
           progress: bool = True) -> Path:
     """Train on ``data/<object>/<train_split>``, choose the threshold on ``val_split`` (each may name
     several splits, comma-separated), write the run."""
-    torch.manual_seed(cfg.seed)
     root = Path(data) / cfg.object
     probe = Split(root / train_split.split(",")[0])
     kp = np.concatenate([a["keypoints"][a["present"].astype(bool)] for a in probe.arrays]) if "present" in probe.keys else None
     if kp is not None and len(kp):
         cfg = dataclasses.replace(cfg, z_ref_mm=float(np.median(kp.mean(1)[:, 2])))
     g, val = load_splits(root, train_split, cfg), load_splits(root, val_split, cfg)
-    model = CentreNet(cfg.width, 4 if cfg.depth_head else 3)
+    t0 = time.perf_counter()
+    fitted = [fit(dataclasses.replace(cfg, seed=cfg.seed + m), g, progress) for m in range(cfg.members)]
+    model = fitted[0][0] if cfg.members == 1 else Members([net for net, _ in fitted])
+    losses = [float(np.mean(lo[-100:])) for _, lo in fitted]
+    v = validate(model, val, cfg)
+    thr = choose_threshold(v["scores"][v["present"]], v["scores"][~v["present"]])
+    cfg = dataclasses.replace(cfg, threshold=thr)
+    folder = Path(runs) / cfg.object / NAME
+    folder.mkdir(parents=True, exist_ok=True)
+    save_weights(model, folder)
+    save_json(folder / CONFIG, dataclasses.asdict(cfg))
+    save_json(folder / METRICS, {"val": summary(v, thr, val.depths, val.ks), "train_seconds": time.perf_counter() - t0,
+                                 "final_loss": float(np.mean(losses)), "final_loss_members": losses, "train_frames": len(g.inputs),
+                                 "val_frames": len(val.inputs)})
+    return folder
+
+
+def fit(cfg: DetectorConfig, g: Grids, progress: bool = True,
+        rng: np.random.Generator | None = None) -> tuple[CentreNet, list[float]]:
+    """One network trained on ``g`` from ``cfg.seed`` (``rng``: the batches' crops and flips, else
+    from the seed too), and its loss per step."""
+    torch.manual_seed(cfg.seed)
+    model = CentreNet(cfg.width, cfg.outputs)
     opt, sched = optimizer(model.parameters(), cfg, cfg.steps)
-    rng = np.random.default_rng(cfg.seed)
+    rng = np.random.default_rng(cfg.seed) if rng is None else rng
     t0, losses = time.perf_counter(), []
     for step in range(cfg.steps):
         model.train()
@@ -445,24 +494,13 @@ def train(cfg: DetectorConfig, data: Path, runs: Path, train_split: str = "detec
         sched.step()
         losses.append(loss.item())
         if progress and (step % 200 == 0 or step == cfg.steps - 1):
-            print(f"step {step}/{cfg.steps} loss {np.mean(losses[-200:]):.4f} ({time.perf_counter() - t0:.0f} s)", flush=True)
-    v = validate(model, val, cfg)
-    thr = choose_threshold(v["scores"][v["present"]], v["scores"][~v["present"]])
-    cfg = dataclasses.replace(cfg, threshold=thr)
-    folder = Path(runs) / cfg.object / NAME
-    folder.mkdir(parents=True, exist_ok=True)
-    save_weights(model, folder)
-    save_json(folder / CONFIG, dataclasses.asdict(cfg))
-    save_json(folder / METRICS, {"val": summary(v, thr, val.depths, val.ks), "train_seconds": time.perf_counter() - t0,
-                                 "final_loss": float(np.mean(losses[-100:])), "train_frames": len(g.inputs),
-                                 "val_frames": len(val.inputs)})
-    return folder
+            print(f"seed {cfg.seed} step {step}/{cfg.steps} loss {np.mean(losses[-200:]):.4f} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    return model, losses
 
 
-def load_detector(folder: str | Path) -> tuple[DetectorConfig, CentreNet]:
+def load_detector(folder: str | Path) -> tuple[DetectorConfig, nn.Module]:
     """(config, network in eval mode) of a detector run folder."""
-    return load_network_run(folder, DetectorConfig, lambda cfg: CentreNet(cfg.width, 4 if cfg.depth_head else 3), "cube_cells",
-                            "detector", "train.detector")
+    return load_network_run(folder, DetectorConfig, build, "cube_cells", "detector", "train.detector")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

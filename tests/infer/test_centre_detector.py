@@ -21,15 +21,17 @@ from train.detector import (
     DetectorConfig,
     GridMap,
     Grids,
+    Members,
+    build,
     choose_threshold,
-    detector_loss,
+    fit,
     frame_median,
     grid_input,
+    load_detector,
     sample_centre,
-    training_batch,
     validate,
 )
-from train.loop import batch_indices, optimizer
+from train.run import CONFIG, save_json, save_weights
 
 K = Intrinsics(570.3, 570.3, 320.0, 240.0, 640, 480)
 SMALL = Intrinsics(285.15, 285.15, 159.75, 119.75, 320, 240)  # drawn scenes: half of K (the grid is the same)
@@ -93,22 +95,12 @@ def grids(rng: np.random.Generator, n: int, cfg: DetectorConfig) -> tuple[Grids,
 
 
 def _train(depth_head: bool) -> tuple[CentreDetector, DetectorConfig]:
-    torch.manual_seed(0)
     torch.set_num_threads(1)
     cfg = DetectorConfig(cube_mm=CUBE, z_ref_mm=750.0, cube_cells=10.0, width=8, patch=44, steps=300, batch=16, lr=1e-2,
                          depth_head=depth_head)
     rng = np.random.default_rng(0)
     g, _, _ = grids(rng, 96, cfg)
-    model = CentreNet(cfg.width, 4 if depth_head else 3)
-    opt, sched = optimizer(model.parameters(), cfg, cfg.steps)
-    for step in range(cfg.steps):
-        model.train()
-        x, heat, off, mask, dz = training_batch(g, batch_indices(len(g.inputs), cfg.batch, step, 0), cfg, rng)
-        loss = detector_loss(model(x), heat, off, mask, dz, depth_head)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        sched.step()
+    model, _ = fit(cfg, g, progress=False, rng=rng)
     val, _, _ = grids(np.random.default_rng(1), 32, cfg)
     v = validate(model, val, cfg)
     thr = choose_threshold(v["scores"][v["present"]], v["scores"][~v["present"]])
@@ -171,3 +163,25 @@ def test_estimator_finds_a_detector_run_beside_the_pose_run(tmp_path: Path):
     assert find_detector(pose, "geometric") is None
     with pytest.raises(ValueError, match="not a detector run"):
         find_detector(pose, tmp_path / "nowhere")
+
+
+def test_members_average_their_networks_and_load_from_their_run(tmp_path: Path) -> None:
+    """A detector of two members outputs the mean of its two networks (the oracle: each called on its own), and
+    its run folder loads the same network back; one member is a plain CentreNet, as runs made before members load."""
+    torch.manual_seed(0)
+    x = torch.randn(2, 3, 24, 32)
+    one = build(DetectorConfig(width=8))
+    assert isinstance(one, CentreNet) and not any(k.startswith("nets.") for k in one.state_dict())
+    cfg = DetectorConfig(width=8, members=2, depth_head=True)
+    pair = build(cfg).eval()
+    assert isinstance(pair, Members)
+    with torch.no_grad():
+        want = (pair.nets[0](x) + pair.nets[1](x)) / 2
+        assert want.shape == (2, 4, 12, 16) and not torch.allclose(pair.nets[0](x), pair.nets[1](x))
+        assert torch.allclose(pair(x), want, atol=1e-6)
+        save_weights(pair, tmp_path)
+        save_json(tmp_path / CONFIG, cfg.__dict__)
+        cfg2, back = load_detector(tmp_path)
+        assert cfg2.members == 2 and torch.allclose(back(x), want, atol=1e-6)
+    with pytest.raises(ValueError, match="members=0"):
+        build(DetectorConfig(members=0))
