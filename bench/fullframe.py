@@ -44,11 +44,14 @@ VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
 # detect_val 147 -> 145 of 151, 2 -> 0 of 49; the sequences 116 -> 117 of 118 without a background, 116 -> 112 with it.
 # The hand's was worse (test_full 77 -> 67 of 90), the mouse's mixed (test_full 76 -> 77 of 86, detect_val 205 -> 208 of 232,
 # the sequences 83 -> 74 of 93, the held-out mazes 26 -> 28 of 87): not used there.
-DETECTOR_ARGS = {"fish": ["depth_head=true"]}
+# The mouse's detector is two networks trained alike, averaged (train.detector.DetectorConfig.members): behind one verifier,
+# two single trainings found 71 and 76 of test_full's 86 frames with the object, the pair 79 (the sequences 84, 90 -> 87 of
+# 93; the held-out mazes 20, 20 -> 20 of 87; 0 empty frames reported by any). The fish's pair was no better (82, 83 -> 82 of
+# 87; the sequences 118, 116 -> 117 of 118), so it keeps one network.
+DETECTOR_ARGS = {"fish": ["depth_head=true"], "mouse": ["members=2"]}
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
-VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures (each step's commit "
-                 "is in `results/fullframe/steps.json`; the hand's at `57bae12`, measured again at the commit named above; the "
-                 "fish's pose runs, detector (with its depth head) and verifier trained again at `addab27` on the same data).")
+VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures, in one "
+                 "invocation on a new machine (each step's commit is in `results/fullframe/steps.json`).")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
@@ -449,8 +452,7 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "Data: `synth all --size small` per object (arenas, "
              "cameras, 10% empty frames, 10% partly out of view in test_full, an edge of the frame cutting their keypoints; no body "
              "through a wall: a draw whose trunk crosses one is drawn again; the mouse trained without mazes), para and seq of the "
-             "fast preset without the roll-in ablation (mouse and fish: para 6000 steps, seq 1000 per stage, the fish's trained again "
-             "at `addab27`; the hand, to fit the session's CPU time: `--para-steps 3000 --seq-steps 500`). "
+             "fast preset without the roll-in ablation (para 6000 steps, seq 1000 per stage). "
              "Detection: *geometric* is `infer.detect` alone; *proposals + verifier* "
              "is `infer.verify`: the learned centre detector (`train.detector`, 6000 steps on the `detect_train` full frames, 20% "
              "without the object) proposes its 5 strongest peaks, judged strongest first by the verifier (`train.verifier`, "
