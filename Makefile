@@ -45,9 +45,11 @@ eval: $(STAMP)
 
 # Single-frame detection that says "absent" (built-in objects): full frames with and without the object,
 # the learned centre detector, then the verifier of its proposals for the object's para run; the estimator
-# (infer, track) finds both beside the run. About 15 minutes for the mouse on 2 cores.
+# (infer, track) finds both beside the run. About 15 minutes for the mouse on 2 cores. DETECT_ARGS: detector
+# settings, as bench-fullframe's (DETECT_ARGS=members=2 for the mouse, DETECT_ARGS=depth_head=true for the fish).
 DETECT_FRAMES ?= 2000
 DETECT_STEPS ?= 6000
+DETECT_ARGS ?=
 VERIFIER_STEPS ?= 2000
 detection: $(STAMP)
 	@test -z "$(URDF)" || { echo "make detection: built-in objects only (OBJECT=mouse, fish or hand)"; exit 2; }; \
@@ -55,7 +57,7 @@ detection: $(STAMP)
 	for split in detect_train detect_val; do n=$(DETECT_FRAMES); test $$split = detect_val && n=$$(( $(DETECT_FRAMES) / 6 + 1 )); \
 	  $(PY) -m synth --object $(OBJECT) --split $$split --n $$n --out data/$(OBJECT)/$$split --workers $(WORKERS) --quiet \
 	    full_frame=true frames.absent=0.2 frames.partial=0.1 shard_size=50 || exit 1; done; \
-	$(PY) -m train.detector --object $(OBJECT) --data data --runs runs --steps $(DETECT_STEPS) --quiet && \
+	$(PY) -m train.detector --object $(OBJECT) --data data --runs runs --steps $(DETECT_STEPS) --quiet $(DETECT_ARGS) && \
 	$(PY) -m train.verifier --run runs/$(OBJECT)/para-fast --detector runs/$(OBJECT)/detector-fast --data data --steps $(VERIFIER_STEPS) --quiet && \
 	for m in para seq; do test ! -f runs/$(OBJECT)/$$m-fast/meta.json || \
 	  $(PY) -m infer recentre --run runs/$(OBJECT)/$$m-fast --split data/$(OBJECT)/detect_val || exit 1; done
