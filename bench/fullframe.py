@@ -50,8 +50,9 @@ VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
 # 87; the sequences 118, 116 -> 117 of 118), so it keeps one network.
 DETECTOR_ARGS = {"fish": ["depth_head=true"], "mouse": ["members=2"]}
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
-VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures, in one "
-                 "invocation on a new machine (each step's commit is in `results/fullframe/steps.json`).")
+VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures on a new machine "
+                 "(each step's commit is in `results/fullframe/steps.json`; the mouse's detector, then of two members, and its "
+                 "verifier trained again by `--resume` on the same data and pose runs).")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
