@@ -47,7 +47,8 @@ VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
 # The mouse's detector is two networks trained alike, averaged (train.detector.DetectorConfig.members): behind one verifier,
 # two single trainings found 71 and 76 of test_full's 86 frames with the object, the pair 79 (the sequences 84, 90 -> 87 of
 # 93; the held-out mazes 20, 20 -> 20 of 87; 0 empty frames reported by any). The fish's pair was no better (82, 83 -> 82 of
-# 87; the sequences 118, 116 -> 117 of 118), so it keeps one network.
+# 87; the sequences 118, 116 -> 117 of 118), nor the hand's (78, 76 -> 77 of 90, and 1 of 10 empty frames reported against 0;
+# the sequences 97 of 97 by all three), so they keep one network.
 DETECTOR_ARGS = {"fish": ["depth_head=true"], "mouse": ["members=2"]}
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
 VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures on a new machine "
