@@ -72,6 +72,10 @@ class DetectorConfig:
     # same frames found 71 and 76 of test_full's 86 frames with the object (the same verifier), the pair of them 79
     members: int = 1
 
+    def __post_init__(self) -> None:
+        if self.members < 1:
+            raise ValueError(f"detector setting members={self.members}: expected at least 1")
+
     @property
     def outputs(self) -> int:
         """Output channels: heatmap logit, offset x, y and (``depth_head``) the centre's depth."""
@@ -233,12 +237,14 @@ class Members(nn.Module):
         return torch.stack([net(x) for net in self.nets]).mean(0)
 
 
+def combined(nets: Sequence[nn.Module]) -> nn.Module:
+    """A run's network from its members: the one itself (as runs made before members), else their :class:`Members`."""
+    return nets[0] if len(nets) == 1 else Members(nets)
+
+
 def build(cfg: DetectorConfig) -> nn.Module:
     """The network of a run: one :class:`CentreNet`, or :class:`Members` of ``cfg.members``."""
-    if cfg.members < 1:
-        raise ValueError(f"detector setting members={cfg.members}: expected at least 1")
-    nets = [CentreNet(cfg.width, cfg.outputs) for _ in range(cfg.members)]
-    return nets[0] if cfg.members == 1 else Members(nets)
+    return combined([CentreNet(cfg.width, cfg.outputs) for _ in range(cfg.members)])
 
 
 def pad4(x: torch.Tensor) -> torch.Tensor:
@@ -460,7 +466,7 @@ def train(cfg: DetectorConfig, data: Path, runs: Path, train_split: str = "detec
     g, val = load_splits(root, train_split, cfg), load_splits(root, val_split, cfg)
     t0 = time.perf_counter()
     fitted = [fit(dataclasses.replace(cfg, seed=cfg.seed + m), g, progress) for m in range(cfg.members)]
-    model = fitted[0][0] if cfg.members == 1 else Members([net for net, _ in fitted])
+    model = combined([net for net, _ in fitted])
     losses = [float(np.mean(lo[-100:])) for _, lo in fitted]
     v = validate(model, val, cfg)
     thr = choose_threshold(v["scores"][v["present"]], v["scores"][~v["present"]])
