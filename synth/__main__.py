@@ -28,7 +28,10 @@ SIZES = {
     "small": {"mouse": (4000, 500, 500), "fish": (4000, 500, 500), "hand": (4000, 500, 500)},
 }
 CUSTOM = {"full": (60000, 2000, 2000), "table": (30000, 1000, 1000), "small": (4000, 500, 500)}  # any other URDF
-FULL_FRAMES = {"full": 500, "table": 200, "small": 100}  # test_full: full frames for the detection path
+FULL_FRAMES = {"full": 500, "table": 200, "small": 400}  # test_full: full frames for the detection path
+# test_full in this many shards, each of one camera in turn (synth.render.SampleMaker.shard_sensor): a mouse's four cameras
+# four shards each (its 100 frames in 2 shards of 50 had the PrimeSense and the 848 x 480 RealSense only)
+FULL_SHARDS = 16
 FULL_MIX = ["frames.absent=0.1", "frames.partial=0.1", "frames.touching=0.2"]  # test_full's labelled fractions
 SEQUENCES = {"full": (16, 48), "table": (8, 48), "small": (4, 32)}  # sequences: (count, frames each)
 
@@ -97,7 +100,8 @@ def cmd_all(argv: Sequence[str]) -> int:
     for split, n, extra in (("train", train, []), ("val", val, []), ("test", test, []),
                             ("test_full", FULL_FRAMES[args.size], ["full_frame=true", *FULL_MIX]),
                             ("sequences", count * frames, [f"sequence.frames={frames}", f"shard_size={frames}"])):
-        extra = [f"shard_size={min(1000, max(50, -(-n // 8)))}", *extra]  # from n alone: same bytes for any --workers
+        size = -(-n // FULL_SHARDS) if split == "test_full" else min(1000, max(50, -(-n // 8)))
+        extra = [f"shard_size={size}", *extra]  # from n alone: same bytes for any --workers
         out = args.root / name / split
         job = _job(args.object, split, n, out, args, extra)
         if split == "sequences" and job.settings.background.kind != "arena":

@@ -64,7 +64,7 @@ def _init(urdf: str, settings: dict[str, Any], package_dirs: tuple[str, ...], al
 
 def _render_shard(args: tuple[int, int, int, str, str]) -> dict[str, Any]:
     k, count, seed, split, out = args
-    samples = _worker["maker"].samples(shard_rng(seed, split, k), count)
+    samples = _worker["maker"].samples(shard_rng(seed, split, k), count, shard=k)
     return write_shard(Path(out), k, samples)
 
 

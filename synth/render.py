@@ -450,14 +450,15 @@ class SampleMaker:
 
     # --- samples --------------------------------------------------------------------------------
 
-    def samples(self, rng: np.random.Generator, n: int, max_tries: int = 50) -> list[dict[str, np.ndarray]]:
-        """``n`` accepted samples from ``rng``: the same list for the same generator state."""
+    def samples(self, rng: np.random.Generator, n: int, max_tries: int = 50, shard: int | None = None) -> list[dict[str, np.ndarray]]:
+        """``n`` accepted samples from ``rng``: the same list for the same generator state; full frames and
+        sequences all by the camera of ``shard`` (:meth:`shard_sensor`)."""
         if self.s.sequence.frames > 0:
             from synth.sequence import sequences
 
-            return sequences(self, rng, n)
+            return sequences(self, rng, n, shard)
         full = self.s.full_frame
-        shard_sensor = self.pick_sensor(rng) if full else None
+        shard_sensor = self.shard_sensor(rng, shard) if full else None
         out: list[dict[str, np.ndarray]] = []
         tried, arena, used = 0, None, 0
         while len(out) < n:
@@ -498,6 +499,12 @@ class SampleMaker:
     def pick_sensor(self, rng: np.random.Generator) -> Sensor:
         """One of the cameras (no draw when there is only one)."""
         return self.sensors[int(rng.integers(len(self.sensors)))] if len(self.sensors) > 1 else self.sensors[0]
+
+    def shard_sensor(self, rng: np.random.Generator, shard: int | None) -> Sensor:
+        """The camera of a shard of full frames (one frame size a shard): the cameras in turn by shard index,
+        so that every camera has its share of a split's shards (a draw per shard left the mouse's 2-shard
+        test_full without the Kinect v2 and the 1280 x 720 RealSense); a draw without an index."""
+        return self.pick_sensor(rng) if shard is None else self.sensors[shard % len(self.sensors)]
 
     def _plausible(self, p: Posed, k: Intrinsics, status: int) -> bool:
         """Cheap check before rendering: in front of the camera (and, unless partial, in the frame)."""

@@ -307,13 +307,14 @@ def hand_sequence(rng: np.random.Generator, maker: SampleMaker, sensor: Sensor, 
     return frames
 
 
-def sequences(maker: SampleMaker, rng: np.random.Generator, n: int) -> list[dict[str, np.ndarray]]:
+def sequences(maker: SampleMaker, rng: np.random.Generator, n: int, shard: int | None = None) -> list[dict[str, np.ndarray]]:
     """``n`` frames as sequences of ``sequence.frames`` (the last one cut short), each with its own
-    arena, all seen by the shard's camera; labels gain ``sequence`` (an id) and ``frame``."""
+    arena, all seen by the camera of ``shard`` (:meth:`SampleMaker.shard_sensor`); labels gain
+    ``sequence`` (an id) and ``frame``."""
     if maker.legacy:
         raise ValueError("sequence.frames > 0 needs background.kind=arena (an arena to move in)")
     length = maker.s.sequence.frames
-    sensor = maker.pick_sensor(rng)
+    sensor = maker.shard_sensor(rng, shard)
     out: list[dict[str, np.ndarray]] = []
     while len(out) < n:
         m = min(length, n - len(out))

@@ -263,3 +263,20 @@ def test_a_walk_in_a_maze_stays_on_its_arms_and_goes_somewhere() -> None:
         assert all(arenas.on_arms(arena, xy, 0.0) for xy in m["xy"])
         travel.append(float(np.linalg.norm(np.diff(m["xy"], axis=0), axis=1).sum()))
     assert np.median(travel) > 0.03, travel
+
+
+def test_full_frame_shards_take_every_camera_in_turn(tmp_path) -> None:
+    """A full-frame split's shard k is seen by camera k (mod the cameras) with its frame size: four shards
+    of the mouse's "auto" cameras hold the PrimeSense (its sidecar's), the Kinect v2 and both RealSense
+    modes once each, whatever the shards' generators draw (two random draws per shard left test_full
+    without two of them)."""
+    from synth.generate import Job, generate
+    from synth.shards import Split
+
+    skel = skeletons.load("mouse")
+    s = settings_for(skel, ["crop_px=32", "full_frame=true", "frames.cameras=[auto]", "frames.absent=0", "shard_size=1"])
+    generate(Job("mouse", s, "cams", 4, tmp_path / "cams", seed=5), workers=1, progress=False)
+    split = Split(tmp_path / "cams")
+    sizes = [tuple(int(v) for v in split[i]["frame_intrinsics"][4:]) for i in range(4)]
+    assert sizes == [(640, 480), (512, 424), (848, 480), (1280, 720)]
+    assert [split[i]["full"].shape for i in range(4)] == [(h, w) for w, h in sizes]
