@@ -27,6 +27,7 @@ from bench.paper_table import Step, commit, load_done, run_step, save_done
 
 OBJECTS = ("mouse", "fish", "hand")
 MAZES = ("plus_maze", "y_maze")
+MAZE_FRAMES = 400  # the held-out mazes, as test_full: 16 shards, each camera four times
 MOUSE_TRAIN_KINDS = ("open_square", "open_round", "home_cage", "operant")  # mazes held out of training
 BEGIN, END = "<!-- fullframe:begin -->", "<!-- fullframe:end -->"
 # the roll-in ablation belongs to the paper table, not here; one seq sweep, as RESULTS.md's tracking speeds were measured
@@ -72,8 +73,9 @@ def plan(obj: str, size: str, data: Path, runs: Path, workers: int, seq_steps: i
                                     "--workers", str(workers), "--quiet", *kinds])]
     if obj == "mouse":
         steps.append(Step("mouse: synth held-out mazes", ["-m", "synth", "--object", "mouse", "--split", "test_full_mazes",
-                                                          "--n", "100", "--out", str(data / "mouse" / "test_full_mazes"),
-                                                          "--workers", str(workers), "--quiet", "full_frame=true", "shard_size=50",
+                                                          "--n", str(MAZE_FRAMES), "--out", str(data / "mouse" / "test_full_mazes"),
+                                                          "--workers", str(workers), "--quiet", "full_frame=true",
+                                                          f"shard_size={MAZE_FRAMES // 16}",
                                                           "frames.absent=0.1", f"arena.kinds=[{','.join(MAZES)}]"]))
     where = [f"data={data}", f"runs={runs}"]
     steps += [Step(f"{obj}: train {m}", ["-m", "train", "--object", obj, "--method", m, "--preset", "fast", "--quiet", *where,
@@ -338,27 +340,38 @@ def _f(x: float | None, nd: int = 2) -> str:
 def _ff_cells(ff: dict[str, Any], crop_mm: float) -> str:
     ratio = None if ff.get("mean_mm_found") is None else ff["mean_mm_found"] / crop_mm
     found = f"{100 * ff['found_rate']:.1f}% ({ff['found']}/{ff['frames_with_object']})"
-    return (f"{found} | {_status_cell(ff)} | {ff['false_positives']}/{ff['frames_without_object']} | {_f(ff.get('mean_mm_found'))} | "
-            f"{_f(ratio)} | {_f(ff.get('pipeline_fps_batch1'), 0)}")
+    return (f"{found} | {_status_cell(ff)} | {_camera_cell(ff)} | {ff['false_positives']}/{ff['frames_without_object']} | "
+            f"{_f(ff.get('mean_mm_found'))} | {_f(ratio)} | {_f(ff.get('pipeline_fps_batch1'), 0)}")
 
 
 STATUS_LABELS = (("ok", "in view"), ("touching", "touching"), ("partial", "partly out of view"))  # touching: a wall, the desk
 
 
 def _status_cell(ff: dict[str, Any]) -> str:
-    """Found of frames per status (in view, touching a wall or the hand's desk, partly out of view), or - where not recorded."""
-    by = ff.get("by_status")
+    """Found of frames per status (in view, touching a wall or the hand's desk, partly out of view) and, where
+    recorded, the mean over those found; - where not recorded."""
+    by, means = ff.get("by_status"), ff.get("mean_mm_found_by_status", {})
     if not by:
         return "-"
-    return ", ".join(f"{label} {by[s][0]}/{by[s][1]}" for s, label in STATUS_LABELS if s in by)
+    return ", ".join(f"{label} {by[s][0]}/{by[s][1]}" + (f" ({means[s]:.1f} mm)" if s in means else "")
+                     for s, label in STATUS_LABELS if s in by)
+
+
+def _camera_cell(ff: dict[str, Any]) -> str:
+    """Per frame size: found of the frames with the object, and reported of those without; - where not recorded."""
+    by = ff.get("by_camera")
+    if not by:
+        return "-"
+    return ", ".join(f"{cam} {f}/{n}" + (f" ({fp}/{e})" if e else "") for cam, (f, n, fp, e) in sorted(by.items()))
 
 
 def full_frame_table(all_res: dict[str, dict[str, Any]], key: str) -> list[str]:
     """One row per object, method and background: found rate, false positives, mean over found frames
     beside the crop mean, their ratio (target <= 1.15 for seq) and the pipeline's FPS at batch 1."""
     lines = ["| object | method | crop mean (mm) | detection | background | found (of frames with the object) | "
-             "found by status | reported in empty frames | mean over found (mm) | / crop mean | pipeline FPS b=1 |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "found by status (mean over found) | found by camera (reported of empty) | reported in empty frames | "
+             "mean over found (mm) | / crop mean | pipeline FPS b=1 |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for obj, res in all_res.items():
         for method in ("para", "seq"):
             entry = res.get(method, {})
@@ -452,7 +465,9 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
     lines = [BEGIN, "## Full frames and tracking", "",
              f"Made by `make bench-fullframe` (`python -m bench.fullframe`), {measured}, on this machine's 2 cores. "
              "Data: `synth all --size small` per object (arenas, "
-             "cameras, 10% empty frames, 10% partly out of view in test_full, an edge of the frame cutting their keypoints; no body "
+             "cameras, 10% empty frames, 10% partly out of view in test_full, an edge of the frame cutting their keypoints; test_full "
+             "is 400 frames in 16 shards, each shard one camera in turn: the mouse's and the hand's four (the sidecar's, Kinect v2, "
+             "RealSense 848x480 and 1280x720) 100 frames each, the fish's one; the sequences one camera each; no body "
              "through a wall: a draw whose trunk crosses one is drawn again; the mouse trained without mazes), para and seq of the "
              "fast preset without the roll-in ablation (para 6000 steps, seq 1000 per stage). "
              "Detection: *geometric* is `infer.detect` alone; *proposals + verifier* "

@@ -73,11 +73,18 @@ def summarise(records: list[dict[str, Any]], cube_mm: float, min_confidence: flo
     found = [r for r, rep in zip(records, reported, strict=True) if rep and r["present"]]
     errs = np.array([r["error_mm"] for r in found])
     by_status: dict[str, list[int]] = {}  # status -> [found, frames]: where the misses are
+    by_camera: dict[str, list[int]] = {}  # frame size -> [found, frames with the object, reported, frames without]
+    status_errors: dict[str, list[float]] = {}
     for r, rep in zip(records, reported, strict=True):
+        cam = by_camera.setdefault(r.get("camera", "?"), [0, 0, 0, 0])
+        cam[0 if r["present"] else 2] += rep
+        cam[1 if r["present"] else 3] += 1
         if r["present"]:
             tally = by_status.setdefault(r.get("status", "ok"), [0, 0])
             tally[0] += rep
             tally[1] += 1
+            if rep:
+                status_errors.setdefault(r.get("status", "ok"), []).append(r["error_mm"])
     false_positives = sum(rep for r, rep in zip(records, reported, strict=True) if not r["present"])
     return {
         "frames_with_object": len(with_obj), "found": len(found), "found_rate": len(found) / max(len(with_obj), 1),
@@ -88,6 +95,8 @@ def summarise(records: list[dict[str, Any]], cube_mm: float, min_confidence: flo
         "false_positives": int(false_positives),
         "min_confidence": min_confidence,
         "by_status": by_status,
+        "mean_mm_found_by_status": {k: float(np.mean(v)) for k, v in status_errors.items()},
+        "by_camera": by_camera,
         "pipeline_fps_batch1": len(records) / max(sum(r["seconds"] for r in records), 1e-9),
         "pipeline_ms_median": 1000 * float(np.median([r["seconds"] for r in records])) if records else None,
     }
@@ -103,7 +112,8 @@ def _record(est: PoseEstimator, s: dict[str, np.ndarray], k: Intrinsics, bg: np.
     seconds = float(np.median(times))
     present = bool(s["present"]) if "present" in s else True
     rec = {"present": present, "found": e.found, "confidence": e.confidence, "seconds": seconds, "reason": e.reason,
-           "error_mm": None, "centre_error_mm": None, "status": STATUS_NAME.get(int(s.get("status", 0)), "ok")}
+           "error_mm": None, "centre_error_mm": None, "status": STATUS_NAME.get(int(s.get("status", 0)), "ok"),
+           "camera": f"{k.width}x{k.height}"}
     if e.found and present:
         truth = s["keypoints"][keypoints]
         rec["error_mm"] = float(np.linalg.norm(e.keypoints[keypoints] - truth, axis=-1).mean())

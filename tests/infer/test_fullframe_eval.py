@@ -6,14 +6,15 @@ import time
 
 import numpy as np
 
-from bench.fullframe import _status_cell
+from bench.fullframe import _camera_cell, _status_cell
 from infer.estimator import Estimate
 from infer.fullframe_eval import _record, summarise
+from synth.camera import Intrinsics
 
 
-def _rec(status: str, found: bool, present: bool = True, conf: float = 1.0) -> dict:
-    return {"present": present, "found": found, "confidence": conf, "seconds": 0.01, "status": status,
-            "error_mm": 5.0 if found and present else None, "centre_error_mm": 4.0 if found and present else None}
+def _rec(status: str, found: bool, present: bool = True, conf: float = 1.0, camera: str = "640x480", err: float = 5.0) -> dict:
+    return {"present": present, "found": found, "confidence": conf, "seconds": 0.01, "status": status, "camera": camera,
+            "error_mm": err if found and present else None, "centre_error_mm": 4.0 if found and present else None}
 
 
 def test_found_by_status_counts_the_frames_with_the_object_of_each_status() -> None:
@@ -22,8 +23,18 @@ def test_found_by_status_counts_the_frames_with_the_object_of_each_status() -> N
     s = summarise(recs, 150.0, min_confidence=0.5)  # the last is found with too little confidence: a miss
     assert s["by_status"] == {"ok": [2, 4], "touching": [1, 2], "partial": [0, 1]}
     assert s["found"] == 3 and s["frames_with_object"] == 7 and s["false_positives"] == 1
-    assert _status_cell(s) == "in view 2/4, touching 1/2, partly out of view 0/1"
+    assert _status_cell(s) == "in view 2/4 (5.0 mm), touching 1/2 (5.0 mm), partly out of view 0/1"
     assert _status_cell({"found": 1}) == "-"  # figures measured before statuses were recorded
+
+
+def test_found_by_camera_and_mean_by_status_are_counted_per_frame_size() -> None:
+    recs = [_rec("ok", True, err=2.0), _rec("ok", True, camera="512x424", err=10.0), _rec("touching", True, camera="512x424", err=30.0),
+            _rec("ok", False, camera="512x424"), _rec("absent", True, present=False, camera="512x424"),
+            _rec("absent", False, present=False)]
+    s = summarise(recs, 150.0, min_confidence=0.0)
+    assert s["by_camera"] == {"640x480": [1, 1, 0, 1], "512x424": [2, 3, 1, 1]}
+    assert s["mean_mm_found_by_status"] == {"ok": 6.0, "touching": 30.0}
+    assert _camera_cell(s) == "512x424 2/3 (1/1), 640x480 1/1 (0/1)"
 
 
 class _SlowFirst:
@@ -41,7 +52,8 @@ class _SlowFirst:
 def test_a_frames_time_is_the_median_of_its_runs() -> None:
     sample = {"full": np.zeros((4, 4), np.uint16), "keypoints": np.zeros((2, 3)), "present": np.array(0)}
     est = _SlowFirst()
-    once = _record(est, sample, None, None, [0, 1])
-    thrice = _record(_SlowFirst(), sample, None, None, [0, 1], repeats=3)
+    k = Intrinsics(2.0, 2.0, 1.5, 1.5, 4, 4)
+    once = _record(est, sample, k, None, [0, 1])
+    thrice = _record(_SlowFirst(), sample, k, None, [0, 1], repeats=3)
     assert est.calls == 1 and once["seconds"] >= 0.04
     assert thrice["seconds"] < 0.02 and not thrice["found"] and not thrice["present"]
