@@ -550,6 +550,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--measure-only", action="store_true", help="only the measurements, on runs already trained")
     ap.add_argument("--tracking-only", action="store_true", help="measure tracking again, keep the other figures of results/fullframe")
     ap.add_argument("--timing-only", action="store_true", help="measure detection times again, keep the other figures")
+    ap.add_argument("--no-measure", action="store_true",
+                    help="make the data and runs only (two invocations on different objects side by side, then --measure-only alone)")
     args = ap.parse_args(argv)
     env = {**os.environ, "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "egl")}
     started, sha = time.strftime("%Y-%m-%d %H:%M %Z"), commit()
@@ -570,6 +572,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             done[step.name] = step
             save_done(args.results, done)
         t0 = time.perf_counter()
+        if args.no_measure:
+            continue
         if args.timing_only:
             res = json.loads((args.results / f"{obj}.json").read_text())
             res["para"]["detect_ms"] = detection_times(args.runs / obj / "para-fast", [args.data / obj / d for d in ("test_full", "sequences")])
@@ -593,6 +597,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.results.mkdir(parents=True, exist_ok=True)
         (args.results / f"{obj}.json").write_text(json.dumps(res, indent=1))
         print(json.dumps(res, indent=1)[:3000], flush=True)
+    if args.no_measure:
+        return 0
     write_section(args.results, args.out)
     print(args.out)
     return 0
