@@ -365,6 +365,19 @@ def _camera_cell(ff: dict[str, Any]) -> str:
     return ", ".join(f"{cam} {f}/{n}" + (f" ({fp}/{e})" if e else "") for cam, (f, n, fp, e) in sorted(by.items()))
 
 
+def arena_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
+    """Per object and single-frame split, seq's proposals + verifier without a background, found of the frames with the
+    object and reported of those without, per arena kind."""
+    lines = ["| object | split | per arena kind: found of frames with the object (reported of empty frames) |", "|---|---|---|"]
+    for obj, res in all_res.items():
+        for key, name in (("full_frames", "test_full"), ("held_out_mazes", "held-out mazes")):
+            by = res.get("seq", {}).get(key, {}).get("verified", {}).get("none", {}).get("by_arena")
+            if by:
+                cells = ", ".join(f"{kind} {f}/{n}" + (f" ({fp}/{e})" if e else "") for kind, (f, n, fp, e) in sorted(by.items()))
+                lines.append(f"| {obj} | {name} | {cells} |")
+    return lines
+
+
 def full_frame_table(all_res: dict[str, dict[str, Any]], key: str) -> list[str]:
     """One row per object, method and background: found rate, false positives, mean over found frames
     beside the crop mean, their ratio (target <= 1.15 for seq) and the pipeline's FPS at batch 1."""
@@ -490,6 +503,7 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "### Frames of recordings, one at a time, without and with the recording's background (sequences split)", "",
              *full_frame_table(all_res, "sequence_frames"), "",
              "### An arena kind held out of training (the mouse on plus and Y mazes)", "", *full_frame_table(all_res, "held_out_mazes"), "",
+             "### Found per arena kind (seq, proposals + verifier, no background)", "", *arena_table(all_res), "",
              "### Single-frame detection time (median ms per frame, the cameras of test_full and the sequences, no background)", "",
              *detection_time_table(all_res), "",
              "### Tracking the sequences split against per-frame estimation (seq)", "", *tracking_table(all_res), "",

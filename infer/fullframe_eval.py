@@ -20,7 +20,7 @@ import numpy as np
 
 from infer.detect import Detection, build_background
 from infer.estimator import Estimate, PoseEstimator
-from synth.arenas import STATUS_NAME
+from synth.arenas import KINDS, STATUS_NAME
 from synth.camera import Intrinsics
 from synth.shards import Split
 
@@ -74,11 +74,13 @@ def summarise(records: list[dict[str, Any]], cube_mm: float, min_confidence: flo
     errs = np.array([r["error_mm"] for r in found])
     by_status: dict[str, list[int]] = {}  # status -> [found, frames]: where the misses are
     by_camera: dict[str, list[int]] = {}  # frame size -> [found, frames with the object, reported, frames without]
+    by_arena: dict[str, list[int]] = {}  # arena kind -> the same
     status_errors: dict[str, list[float]] = {}
     for r, rep in zip(records, reported, strict=True):
-        cam = by_camera.setdefault(r.get("camera", "?"), [0, 0, 0, 0])
-        cam[0 if r["present"] else 2] += rep
-        cam[1 if r["present"] else 3] += 1
+        for by, key in ((by_camera, r.get("camera", "?")), (by_arena, r.get("arena", "?"))):
+            tally = by.setdefault(key, [0, 0, 0, 0])
+            tally[0 if r["present"] else 2] += rep
+            tally[1 if r["present"] else 3] += 1
         if r["present"]:
             tally = by_status.setdefault(r.get("status", "ok"), [0, 0])
             tally[0] += rep
@@ -97,6 +99,7 @@ def summarise(records: list[dict[str, Any]], cube_mm: float, min_confidence: flo
         "by_status": by_status,
         "mean_mm_found_by_status": {k: float(np.mean(v)) for k, v in status_errors.items()},
         "by_camera": by_camera,
+        "by_arena": by_arena,
         "pipeline_fps_batch1": len(records) / max(sum(r["seconds"] for r in records), 1e-9),
         "pipeline_ms_median": 1000 * float(np.median([r["seconds"] for r in records])) if records else None,
     }
@@ -113,7 +116,7 @@ def _record(est: PoseEstimator, s: dict[str, np.ndarray], k: Intrinsics, bg: np.
     present = bool(s["present"]) if "present" in s else True
     rec = {"present": present, "found": e.found, "confidence": e.confidence, "seconds": seconds, "reason": e.reason,
            "error_mm": None, "centre_error_mm": None, "status": STATUS_NAME.get(int(s.get("status", 0)), "ok"),
-           "camera": f"{k.width}x{k.height}"}
+           "camera": f"{k.width}x{k.height}", "arena": KINDS[int(s["arena"])] if int(s.get("arena", 255)) < len(KINDS) else "none"}
     if e.found and present:
         truth = s["keypoints"][keypoints]
         rec["error_mm"] = float(np.linalg.norm(e.keypoints[keypoints] - truth, axis=-1).mean())

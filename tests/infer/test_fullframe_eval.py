@@ -9,6 +9,7 @@ import numpy as np
 from bench.fullframe import _camera_cell, _status_cell
 from infer.estimator import Estimate
 from infer.fullframe_eval import _record, summarise
+from synth.arenas import KINDS
 from synth.camera import Intrinsics
 
 
@@ -33,6 +34,7 @@ def test_found_by_camera_and_mean_by_status_are_counted_per_frame_size() -> None
             _rec("absent", False, present=False)]
     s = summarise(recs, 150.0, min_confidence=0.0)
     assert s["by_camera"] == {"640x480": [1, 1, 0, 1], "512x424": [2, 3, 1, 1]}
+    assert s["by_arena"] == {"?": [3, 4, 1, 2]}  # records without an arena
     assert s["mean_mm_found_by_status"] == {"ok": 6.0, "touching": 30.0}
     assert _camera_cell(s) == "512x424 2/3 (1/1), 640x480 1/1 (0/1)"
 
@@ -55,5 +57,15 @@ def test_a_frames_time_is_the_median_of_its_runs() -> None:
     k = Intrinsics(2.0, 2.0, 1.5, 1.5, 4, 4)
     once = _record(est, sample, k, None, [0, 1])
     thrice = _record(_SlowFirst(), sample, k, None, [0, 1], repeats=3)
-    assert est.calls == 1 and once["seconds"] >= 0.04
+    assert est.calls == 1 and once["seconds"] >= 0.04 and once["camera"] == "4x4" and once["arena"] == "none"
+    assert _record(est, {**sample, "arena": np.uint8(KINDS.index("home_cage"))}, k, None, [0, 1])["arena"] == "home_cage"
     assert thrice["seconds"] < 0.02 and not thrice["found"] and not thrice["present"]
+
+
+def test_the_arena_table_lists_each_kind_of_a_split() -> None:
+    from bench.fullframe import arena_table
+
+    by = {"home_cage": [7, 9, 1, 2], "open_square": [10, 10, 0, 0]}
+    res = {"mouse": {"seq": {"full_frames": {"verified": {"none": {"by_arena": by}}}}}}
+    assert arena_table(res)[2] == "| mouse | test_full | home_cage 7/9 (1/2), open_square 10/10 |"
+    assert len(arena_table({"fish": {"seq": {}}})) == 2  # figures measured before arenas were recorded: no rows
