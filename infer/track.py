@@ -558,9 +558,13 @@ class Tracker:
 
     def _redetect(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
         """The estimator's own detection for frames with a weak estimate (or all, without a
-        background); kept where it is confident and beats the tracked one."""
+        background; with a verifier, every frame not found); kept where it is confident and beats the
+        tracked one. Top views with a verifier: where what moved holds no object, its detection of the
+        frame alone (a mouse still from the start is in the background; there is no blob to follow);
+        and after any find, the frames after it estimated at its centre (:meth:`_retry_at_last`)."""
         every = self.bg is None or self.floor is None  # front views: the estimator's detection on every frame
-        weak = np.flatnonzero(~out["found"] & ((out["confidence"] > 0) | every))
+        ver = self.est.verifier
+        weak = np.flatnonzero(~out["found"] & ((out["confidence"] > 0) | every | (ver is not None)))
         weak = weak if every else self._spaced(weak)
         if not len(weak):
             return
@@ -568,15 +572,33 @@ class Tracker:
         # by the verifier when there is one (else by the foreground); else the estimator's own choice
         res = self.est.estimate_batch([frames[i] for i in weak], [self.k] * len(weak), background=self.bg, learned=every,
                                       para_first=False)
+        alone = ([j for j, r in enumerate(res) if not (r.found and r.confidence >= ver.cfg.threshold)]
+                 if ver is not None and not every else [])
+        if alone:  # nothing that moved is the object (the verifier's word): its choice in the frame alone
+            for j, r in zip(alone, self.est.estimate_batch([frames[weak[j]] for j in alone], [self.k] * len(alone),
+                                                           para_first=False), strict=True):
+                res[j] = r
+        before = int(out["found"].sum())
+        chosen = np.full(len(weak), every)
+        chosen[alone] = True
+        self._keep_detections(frames, out, weak, res, chosen)
+        if ver is not None and not every and out["found"].sum() > before:  # the frames after a find, at its centre
+            self._retry_at_last(frames, out)
+
+    def _keep_detections(self, frames: np.ndarray, out: dict[str, np.ndarray], weak: np.ndarray, res: list,
+                         chosen: np.ndarray) -> None:
+        """Detections ``res`` of frames ``weak`` kept where confident and more confident than the tracked
+        estimate: with a verifier, its choice (``chosen``: the estimator's own detection) or its probability
+        at the geometric estimate."""
         ver = self.est.verifier
-        for i, r in zip(weak, res, strict=True):
+        for i, r, own in zip(weak, res, chosen, strict=True):
             if not r.found:
                 continue
             seen = float(self.confidence(frames, np.array([i]), r.keypoints[None], r.center[None])[0])
             if ver is None:
                 ok, conf = seen >= self.s.min_confidence, seen
-            else:  # the verifier decides: its choice (front views), or its probability at the geometric estimate
-                ok, conf = every or r.confidence >= ver.cfg.threshold, max(seen, r.confidence)
+            else:
+                ok, conf = own or r.confidence >= ver.cfg.threshold, max(seen, r.confidence)
             if ok and conf > out["confidence"][i]:
                 out["found"][i], out["source"][i], out["confidence"][i] = True, DETECTED, conf
                 out["keypoints_raw"][i], out["center"][i] = r.keypoints, r.center

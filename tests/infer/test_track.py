@@ -272,6 +272,31 @@ def test_a_still_object_is_kept_while_clutter_moves_elsewhere(seq, run: Path, tm
     assert found.all() and (err[6:] < est.cube_mm / 4).all(), (found.astype(int), err.round(1))
 
 
+def test_a_mouse_still_from_the_first_frame_is_found_by_detecting_the_frame_alone(seq, run: Path, tmp_path: Path) -> None:
+    """The mouse sits still through all 16 frames (sensor noise only), so the recording's background holds its body and
+    nothing moves: with a verifier every frame is found, as estimating each frame alone finds it (the first by the
+    estimator's detection of the frame without the background, the rest at its centre, each vouched for), at the
+    accuracy of per-frame estimates. Before, such a recording was never looked at: 0 of 16 (a 640x480 sequence of
+    the mouse's bench: 6 of 32, per-frame 32)."""
+    rec, _ = seq
+    rng = np.random.default_rng(8)
+    still = np.full(16, 5)
+    frames = rec.frames[still].astype(np.float32) + rng.normal(0, 2, (len(still), *rec.frames.shape[1:]))
+    frames = np.where(rec.frames[still] > 0, frames, 0).astype(np.uint16)
+    truth = rec.keypoints[still]
+    clip = SyntheticRecording(frames, truth, rec.timestamps[: len(still)], rec.intrinsics, np.ones(len(still), bool))
+    est = PoseEstimator.load(run)
+    est.verifier = _TruthVerifier(clip, est.cube_mm)
+    out = track(open_recording(write_stack(tmp_path / "still.npy", frames)), est, rec.intrinsics, tmp_path / "out", "s",
+                TrackSettings(chunk=8), progress=False)
+    data, _ = read_session(out["h5"])
+    assert data["found"].all(), data["found"].astype(int)
+    err = np.linalg.norm(data["keypoints_raw"] - truth, axis=-1).mean(-1)
+    per_frame = np.array([np.linalg.norm(est.estimate(f, rec.intrinsics).keypoints - g, axis=-1).mean()
+                          for f, g in zip(frames, truth, strict=True)])
+    assert err.mean() < 1.25 * per_frame.mean() + 1.0, (err.mean(), per_frame.mean())
+
+
 def test_a_front_view_chain_follows_the_hand_not_the_forearm_behind_it() -> None:
     """A drawn front view: a hand (a disc 600 mm away) moving right 1 px a frame at the end of a forearm (a bar 5 mm
     farther, to the left edge). The nearest surface's centre of mass in the cube lies down the forearm, so a
