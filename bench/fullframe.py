@@ -34,6 +34,10 @@ BEGIN, END = "<!-- fullframe:begin -->", "<!-- fullframe:end -->"
 FAST = ["seq.ablation=false", "seq.sweeps=1"]
 # full frames for the learned detector and its verifier: frames (train, val) and the synth seed
 DETECT_FRAMES = {"mouse": (2000, 300, 11), "fish": (1500, 200, 21), "hand": (1500, 200, 21)}
+# The test_full figures in these comments are the earlier test_full's: 100 frames in 2 shards, so 2 cameras (86-90 with
+# the object). Tried and not kept: the mouse's verifier mined from 8000 detect_train frames instead of 2000 (same detector,
+# steps and width; two seeds each): on 400 mixed-camera frames found 325, 324 against 323, 328 of 356, reported 2, 1
+# against 2, 2 of 44 empty frames; detect_val 192, 191 against 192, 194 of 232.
 # Tried and not kept: each detector trained 10000 steps on more frames (detect_train2: mouse 2000, fish 1500, hand
 # 3000). The hand's found 90.9 -> 95.5% of test_full, but its recording's tracked frames 99.1 -> 97.8%; the mouse's and
 # the fish's were no better (within a frame on test_full; the fish's mean 4.38 -> 4.82 mm on 400 more frames).
@@ -52,9 +56,10 @@ VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
 # the sequences 97 of 97 by all three), so they keep one network.
 DETECTOR_ARGS = {"fish": ["depth_head=true"], "mouse": ["members=2"]}
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
-VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures on a new machine "
-                 "(each step's commit is in `results/fullframe/steps.json`; the mouse's detector, then of two members, and its "
-                 "verifier trained again by `--resume` on the same data and pose runs).")
+VERIFIER_RUNS = ("The pose runs and the 600-frame recordings are an earlier invocation's on this machine; test_full, the sequences, "
+                 "the held-out mazes, the detection data, the detectors and the verifiers were made again once shards took their "
+                 "cameras in turn (each step's commit is in `results/fullframe/steps.json`: the mouse's steps in one `--no-measure` "
+                 "invocation beside the fish's and the hand's in another, then every measurement in one `--measure-only` alone).")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
