@@ -52,6 +52,11 @@ CHAIN_WINDOW = 16  # chained centres (no foreground to follow): the first window
 # which redoes the window's frames after it
 
 
+def _moved(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean distance (mm) between two sets of keypoints (T, 3)."""
+    return float(np.linalg.norm(a - b, axis=-1).mean())
+
+
 def padded_size(n: int, chunk: int) -> int:
     """The batch size ``n`` frames are padded to for traced graphs: the next power of two, at most the
     chunk's size. A few traced graphs (and their oneDNN kernels) serve every batch, and padding costs under 2x:
@@ -77,6 +82,7 @@ class TrackSettings:
     still_gap: int = 3  # frames: a still object is compared with its last found frame up to this far back
     min_run: int = 2  # frames: a shorter run of found frames between lost ones is dropped
     redetect_every: int = 4  # frames: in a run of weak estimates, the estimator's detection on every this-th
+    max_step: float = 0.15  # cubes a frame: a found estimate that moved farther from the last found one is checked
     conf_tol: float = 0.25  # cubes: a keypoint is on the object when foreground lies this near its depth
     background_frames: int = 32
     background_quantile: float = 0.8  # the farther surface where the object was away for over a fifth of the frames
@@ -430,6 +436,42 @@ class Tracker:
         self._retry_at_last(frames, out)
         with self.timer("detect"):
             self._redetect(frames, out)
+            self._check_jumps(frames, out)
+
+    def _check_jumps(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
+        """In order, a found estimate whose keypoints moved more than ``max_step`` cubes a frame from the last
+        plausible found frame's (at most ``still_gap`` back) is replaced by whichever of the estimator's own estimate
+        of the frame alone and an estimate at that frame's centre lies nearest to it, when nearer than the tracked
+        one. A blob of what moved can be part of a body (the head of a mouse that sits still otherwise), and a
+        crop centred there gave estimates 40-70 mm off, each the next frame's start, while per-frame detection was
+        within 3 mm (but for a few frames, 60-70 mm off); a mouse moves under 0.15 cube a frame at 30 fps."""
+        last_i, last = (-1, self.prev[1]) if self.prev is not None else (0, None)
+        for i in np.flatnonzero(out["found"]):
+            gap = i - last_i
+            if last is not None and np.isfinite(last).all() and gap <= self.s.still_gap:
+                limit = self.s.max_step * self.cube * gap
+                if _moved(out["keypoints_raw"][i], last) > limit:
+                    self._nearest_estimate(frames, i, last, out)
+                if _moved(out["keypoints_raw"][i], last) > limit:
+                    continue  # still implausible: not the reference for the frames after it
+            last_i, last = i, out["keypoints_raw"][i]
+
+    def _nearest_estimate(self, frames: np.ndarray, i: int, last: np.ndarray, out: dict[str, np.ndarray]) -> None:
+        """Frame ``i``'s estimate replaced by the nearest to keypoints ``last`` of: the estimator's own of the
+        frame alone, and one at ``last``'s centroid (vouched for by the verifier, where there is one)."""
+        best = _moved(out["keypoints_raw"][i], last)
+        r = self.est.estimate_batch([frames[i]], [self.k], para_first=False)[0]
+        if r.found and _moved(r.keypoints, last) < best:
+            best = _moved(r.keypoints, last)
+            out["source"][i], out["confidence"][i] = DETECTED, max(r.confidence, out["confidence"][i])
+            out["keypoints_raw"][i], out["center"][i] = r.keypoints, r.center
+        idx, scratch = np.array([i]), {key: v.copy() for key, v in out.items()}
+        scratch["found"][i] = False
+        self._estimate(frames, idx, last.mean(0, keepdims=True).astype(np.float64), scratch, vouch_all=True)
+        if scratch["found"][i] and _moved(scratch["keypoints_raw"][i], last) < best:
+            for key in out:
+                out[key][i] = scratch[key][i]
+            out["source"][i] = TRACKED
 
     def _retry_at_last(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
         """Frames not found (but for still ones), estimated again at the centre of the last found frame before them, in

@@ -20,7 +20,7 @@ from infer.readers import open_recording
 from infer.readers.stack import write_stack
 from infer.readers.synthetic import SyntheticRecording, render_sequence, write_formats
 from infer.session import read_session
-from infer.track import TrackSettings, track, track_files
+from infer.track import Tracker, TrackSettings, track, track_files
 from infer.verify import Verifier
 from synth.camera import Intrinsics
 from train.config import resolve
@@ -245,7 +245,8 @@ def test_without_a_foreground_the_centre_is_chained_and_detection_runs_only_to_f
 
 def test_a_still_object_is_kept_while_clutter_moves_elsewhere(seq, run: Path, tmp_path: Path) -> None:
     """The mouse walks for 6 frames and then sits still for 14, while a box 50 mm tall slides along the top of the view
-    (the only foreground blob then): the verifier vetoes the box, and the mouse is estimated again where it sat."""
+    (the only foreground blob then): the verifier vetoes the box, and the mouse is estimated again where it sat. Without
+    a verifier, the jump check does it: the box's estimate is a cube from the mouse's last one."""
     rec, _ = seq
     order = np.concatenate([np.arange(6), np.full(14, 5)])
     frames = rec.frames[order].copy()
@@ -259,16 +260,18 @@ def test_a_still_object_is_kept_while_clutter_moves_elsewhere(seq, run: Path, tm
     clip = SyntheticRecording(frames, truth, rec.timestamps[: len(order)], rec.intrinsics, np.ones(len(order), bool))
     path = write_stack(tmp_path / "clutter.npy", frames)
 
-    def run_with(verifier):
+    def run_with(verifier, max_step: float = np.inf):
         est.verifier = verifier
-        out = track(open_recording(path), est, rec.intrinsics, tmp_path / str(verifier is None), "s", TrackSettings(chunk=8),
-                    progress=False)
+        out = track(open_recording(path), est, rec.intrinsics, tmp_path / f"{verifier is None}{max_step}", "s",
+                    TrackSettings(chunk=8, max_step=max_step), progress=False)
         data, _ = read_session(out["h5"])
         return data["found"], np.linalg.norm(data["keypoints_raw"] - truth, axis=-1).mean(-1)
 
     found, err = run_with(None)
-    assert (err[6:] > est.cube_mm / 2).all(), err.round(1)  # the foreground alone follows the box (150-165 mm off)
+    assert (err[6:] > est.cube_mm / 2).all(), err.round(1)  # the foreground alone (no jump check) follows the box
     found, err = run_with(_TruthVerifier(clip, est.cube_mm))
+    assert found.all() and (err[6:] < est.cube_mm / 4).all(), (found.astype(int), err.round(1))
+    found, err = run_with(None, TrackSettings().max_step)
     assert found.all() and (err[6:] < est.cube_mm / 4).all(), (found.astype(int), err.round(1))
 
 
@@ -295,6 +298,29 @@ def test_a_mouse_still_from_the_first_frame_is_found_by_detecting_the_frame_alon
     per_frame = np.array([np.linalg.norm(est.estimate(f, rec.intrinsics).keypoints - g, axis=-1).mean()
                           for f, g in zip(frames, truth, strict=True)])
     assert err.mean() < 1.25 * per_frame.mean() + 1.0, (err.mean(), per_frame.mean())
+
+
+def test_an_estimate_that_jumped_from_the_last_frame_is_estimated_again(seq, run: Path) -> None:
+    """Eight frames' estimates set to the truth, but frame 5's reversed (a head-tail flip, about half a body off):
+    it moved more than ``max_step`` cubes from frame 4's, so it is estimated again and the estimate nearer frame 4
+    stays, as accurate as per-frame estimation; the frames that did not jump keep theirs. Before, the flip stood
+    and started the next frame (the bench's mouse sequences: tracked 15.1 mm against 4.7 per frame)."""
+    rec, _ = seq
+    est = PoseEstimator.load(run)
+    frames, truth = rec.frames[:8], rec.keypoints[:8].astype(np.float32)
+    tracker = Tracker(est, rec.intrinsics, None, TrackSettings(chunk=8))
+    tracker.verified, tracker.still = np.zeros(8, bool), np.zeros(8, bool)
+    kps = truth.copy()
+    kps[5] = truth[5][::-1]
+    out = {"found": np.ones(8, bool), "source": np.ones(8, np.int8), "confidence": np.ones(8, np.float32),
+           "center": kps.mean(1), "keypoints_raw": kps.copy(), "twists": np.zeros((8, 5, 6), np.float32)}
+    tracker._check_jumps(frames, out)
+    err = np.linalg.norm(out["keypoints_raw"] - truth, axis=-1).mean(-1)
+    per_frame = np.linalg.norm(est.estimate(frames[5], rec.intrinsics).keypoints - truth[5], axis=-1).mean()
+    flipped = np.linalg.norm(kps[5] - truth[5], axis=-1).mean()
+    assert flipped > est.cube_mm * TrackSettings().max_step * 1.5, flipped  # the jump the check is for
+    assert err[5] < 1.25 * per_frame + 1.0 and err[5] < flipped / 2, (err[5], per_frame, flipped)
+    np.testing.assert_array_equal(np.delete(out["keypoints_raw"], 5, 0), np.delete(truth, 5, 0))
 
 
 def test_a_front_view_chain_follows_the_hand_not_the_forearm_behind_it() -> None:
