@@ -56,10 +56,10 @@ VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
 # the sequences 97 of 97 by all three), so they keep one network.
 DETECTOR_ARGS = {"fish": ["depth_head=true"], "mouse": ["members=2"]}
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
-VERIFIER_RUNS = ("The pose runs and the 600-frame recordings are an earlier invocation's on this machine; test_full, the sequences, "
-                 "the held-out mazes, the detection data, the detectors and the verifiers were made again once shards took their "
-                 "cameras in turn (each step's commit is in `results/fullframe/steps.json`: the mouse's steps in one `--no-measure` "
-                 "invocation beside the fish's and the hand's in another, then every measurement in one `--measure-only` alone).")
+VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures on a new machine "
+                 "(each step's commit is in `results/fullframe/steps.json`: the mouse's steps in one `--no-measure` invocation, "
+                 "the fish's and the hand's in another beside it for its first 50 minutes, then every measurement in one "
+                 "`--measure-only` alone).")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
