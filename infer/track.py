@@ -439,28 +439,32 @@ class Tracker:
             self._check_jumps(frames, out)
 
     def _check_jumps(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
-        """In order, a found estimate whose keypoints moved more than ``max_step`` cubes a frame from the last
-        plausible found frame's (at most ``still_gap`` back) is replaced by whichever of the estimator's own estimate
-        of the frame alone and an estimate at that frame's centre lies nearest to it, when nearer than the tracked
-        one. A blob of what moved can be part of a body (the head of a mouse that sits still otherwise), and a
-        crop centred there gave estimates 40-70 mm off, each the next frame's start, while per-frame detection was
-        within 3 mm (but for a few frames, 60-70 mm off); a mouse moves under 0.15 cube a frame at 30 fps."""
+        """Top views, in order: a found estimate whose keypoints moved more than ``max_step`` cubes a frame from the
+        last plausible found frame's (at most ``still_gap`` back) is checked by :meth:`_recheck`. A blob of what moved
+        can be part of a body (the head of a mouse that sits still otherwise), and a crop centred there gave estimates
+        40-70 mm off, each the next frame's start, while per-frame detection was within 3 mm (but for a few frames,
+        60-70 mm off); a mouse moves under 0.15 cube a frame at 30 fps. Not front views: tracked there without a
+        verifier, the estimator's own detection is the nearest surface (the hand's body or forearm, 220 mm off on
+        the bench's sequences), and checked against it the hand's tracked error went from 44.8 to 92.4 mm."""
+        if self.floor is None:
+            return
         last_i, last = (-1, self.prev[1]) if self.prev is not None else (0, None)
         for i in np.flatnonzero(out["found"]):
             gap = i - last_i
             if last is not None and np.isfinite(last).all() and gap <= self.s.still_gap:
                 limit = self.s.max_step * self.cube * gap
-                if _moved(out["keypoints_raw"][i], last) > limit:
-                    self._nearest_estimate(frames, i, last, out)
-                if _moved(out["keypoints_raw"][i], last) > limit:
+                if _moved(out["keypoints_raw"][i], last) > limit and not self._recheck(frames, i, last, limit, out):
                     continue  # still implausible: not the reference for the frames after it
             last_i, last = i, out["keypoints_raw"][i]
 
-    def _nearest_estimate(self, frames: np.ndarray, i: int, last: np.ndarray, out: dict[str, np.ndarray]) -> None:
-        """Frame ``i``'s estimate replaced by the nearest to keypoints ``last`` of: the estimator's own of the
-        frame alone, and one at ``last``'s centroid (vouched for by the verifier, where there is one)."""
-        best = _moved(out["keypoints_raw"][i], last)
+    def _recheck(self, frames: np.ndarray, i: int, last: np.ndarray, limit: float, out: dict[str, np.ndarray]) -> bool:
+        """Whether frame ``i``'s estimate, which moved more than ``limit`` mm from keypoints ``last``, is plausible
+        once replaced by the nearest to ``last`` of: itself, the estimator's own estimate of the frame alone, and one
+        at ``last``'s centroid (vouched for by the verifier where there is one). Not taken as a move where that
+        estimate agrees with the tracked one: on the mouse's sequences both were wrong together (tracked 3.84 ->
+        9.93 mm). A cut in a recording (the bench's repeated sequence) is re-estimated for ``still_gap`` frames."""
         r = self.est.estimate_batch([frames[i]], [self.k], para_first=False)[0]
+        best = _moved(out["keypoints_raw"][i], last)
         if r.found and _moved(r.keypoints, last) < best:
             best = _moved(r.keypoints, last)
             out["source"][i], out["confidence"][i] = DETECTED, max(r.confidence, out["confidence"][i])
@@ -469,9 +473,11 @@ class Tracker:
         scratch["found"][i] = False
         self._estimate(frames, idx, last.mean(0, keepdims=True).astype(np.float64), scratch, vouch_all=True)
         if scratch["found"][i] and _moved(scratch["keypoints_raw"][i], last) < best:
+            best = _moved(scratch["keypoints_raw"][i], last)
             for key in out:
                 out[key][i] = scratch[key][i]
             out["source"][i] = TRACKED
+        return best <= limit
 
     def _retry_at_last(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
         """Frames not found (but for still ones), estimated again at the centre of the last found frame before them, in
