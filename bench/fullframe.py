@@ -58,8 +58,9 @@ DETECTOR_ARGS = {"fish": ["depth_head=true"], "mouse": ["members=2"]}
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
 VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures on a new machine "
                  "(each step's commit is in `results/fullframe/steps.json`: the mouse's steps in one `--no-measure` invocation, "
-                 "the fish's and the hand's in another beside it for its first 50 minutes, then every measurement in one "
-                 "`--measure-only` alone).")
+                 "the fish's and the hand's in another, beside the mouse's for its last minutes, then every measurement in one "
+                 "`--measure-only` alone; the mouse's para trained beside the fish's first, stopped, para: 1081 s against "
+                 "184-217 s alone).")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
