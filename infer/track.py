@@ -467,8 +467,7 @@ class Tracker:
         best = _moved(out["keypoints_raw"][i], last)
         if r.found and _moved(r.keypoints, last) < best:
             best = _moved(r.keypoints, last)
-            out["source"][i], out["confidence"][i] = DETECTED, max(r.confidence, out["confidence"][i])
-            out["keypoints_raw"][i], out["center"][i] = r.keypoints, r.center
+            self._take(frames, out, i, r, max(r.confidence, out["confidence"][i]))
         idx, scratch = np.array([i]), {key: v.copy() for key, v in out.items()}
         scratch["found"][i] = False
         self._estimate(frames, idx, last.mean(0, keepdims=True).astype(np.float64), scratch, vouch_all=True)
@@ -648,8 +647,16 @@ class Tracker:
             else:
                 ok, conf = own or r.confidence >= ver.cfg.threshold, max(seen, r.confidence)
             if ok and conf > out["confidence"][i]:
-                out["found"][i], out["source"][i], out["confidence"][i] = True, DETECTED, conf
-                out["keypoints_raw"][i], out["center"][i] = r.keypoints, r.center
+                self._take(frames, out, i, r, conf)
+
+    def _take(self, frames: np.ndarray, out: dict[str, np.ndarray], i: int, r, conf: float) -> None:
+        """Frame ``i``'s estimate replaced by the estimator's ``r`` (found, a detection) at confidence ``conf``; with
+        para's twists, those of the crop at ``r``'s centre (before, the replaced estimate's stayed)."""
+        out["found"][i], out["source"][i], out["confidence"][i] = True, DETECTED, conf
+        out["keypoints_raw"][i], out["center"][i] = r.keypoints, r.center
+        if "twists" in out:
+            with self.timer("network"):
+                out["twists"][i] = self.para_twists(self.crop(frames[i], np.asarray(r.center, np.float64))[None])[0]
 
     def _bridge(self, out: dict[str, np.ndarray]) -> None:
         """A single weak frame (confidence >= ``keep_confidence``) between two found ones is found: a

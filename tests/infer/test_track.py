@@ -321,6 +321,9 @@ def test_an_estimate_that_jumped_from_the_last_frame_is_estimated_again(seq, run
     assert flipped > est.cube_mm * TrackSettings().max_step * 1.5, flipped  # the jump the check is for
     assert err[5] < 1.25 * per_frame + 1.0 and err[5] < flipped / 2, (err[5], per_frame, flipped)
     np.testing.assert_array_equal(np.delete(out["keypoints_raw"], 5, 0), np.delete(truth, 5, 0))
+    crop = tracker.crop(frames[5], out["center"][5].astype(np.float64))  # its twists are its crop's, not the flip's zeros
+    np.testing.assert_allclose(out["twists"][5], tracker.para_twists(crop[None])[0], atol=1e-6)
+    assert np.abs(out["twists"][5]).max() > 0
 
 
 def test_a_front_view_chain_follows_the_hand_not_the_forearm_behind_it() -> None:
