@@ -24,10 +24,11 @@ from typing import Any
 import numpy as np
 
 from bench.paper_table import Step, commit, load_done, run_step, save_done
+from synth.__main__ import FULL_SHARDS
 
 OBJECTS = ("mouse", "fish", "hand")
 MAZES = ("plus_maze", "y_maze")
-MAZE_FRAMES = 400  # the held-out mazes, as test_full: 16 shards, each camera four times
+MAZE_FRAMES = 400  # the held-out mazes, as test_full: FULL_SHARDS shards, each camera four times
 MOUSE_TRAIN_KINDS = ("open_square", "open_round", "home_cage", "operant")  # mazes held out of training
 BEGIN, END = "<!-- fullframe:begin -->", "<!-- fullframe:end -->"
 # the roll-in ablation belongs to the paper table, not here; one seq sweep, as RESULTS.md's tracking speeds were measured
@@ -81,7 +82,7 @@ def plan(obj: str, size: str, data: Path, runs: Path, workers: int, seq_steps: i
         steps.append(Step("mouse: synth held-out mazes", ["-m", "synth", "--object", "mouse", "--split", "test_full_mazes",
                                                           "--n", str(MAZE_FRAMES), "--out", str(data / "mouse" / "test_full_mazes"),
                                                           "--workers", str(workers), "--quiet", "full_frame=true",
-                                                          f"shard_size={MAZE_FRAMES // 16}",
+                                                          f"shard_size={-(-MAZE_FRAMES // FULL_SHARDS)}",
                                                           "frames.absent=0.1", f"arena.kinds=[{','.join(MAZES)}]"]))
     where = [f"data={data}", f"runs={runs}"]
     steps += [Step(f"{obj}: train {m}", ["-m", "train", "--object", obj, "--method", m, "--preset", "fast", "--quiet", *where,
@@ -363,12 +364,15 @@ def _status_cell(ff: dict[str, Any]) -> str:
                      for s, label in STATUS_LABELS if s in by)
 
 
+def _tallies(by: dict[str, list[int]]) -> str:
+    """Per key of ``summarise``'s [found, with object, reported, empty] tallies: "key found/with (reported/empty)"."""
+    return ", ".join(f"{key} {f}/{n}" + (f" ({fp}/{e})" if e else "") for key, (f, n, fp, e) in sorted(by.items()))
+
+
 def _camera_cell(ff: dict[str, Any]) -> str:
     """Per frame size: found of the frames with the object, and reported of those without; - where not recorded."""
     by = ff.get("by_camera")
-    if not by:
-        return "-"
-    return ", ".join(f"{cam} {f}/{n}" + (f" ({fp}/{e})" if e else "") for cam, (f, n, fp, e) in sorted(by.items()))
+    return _tallies(by) if by else "-"
 
 
 def arena_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
@@ -379,8 +383,7 @@ def arena_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
         for key, name in (("full_frames", "test_full"), ("held_out_mazes", "held-out mazes")):
             by = res.get("seq", {}).get(key, {}).get("verified", {}).get("none", {}).get("by_arena")
             if by:
-                cells = ", ".join(f"{kind} {f}/{n}" + (f" ({fp}/{e})" if e else "") for kind, (f, n, fp, e) in sorted(by.items()))
-                lines.append(f"| {obj} | {name} | {cells} |")
+                lines.append(f"| {obj} | {name} | {_tallies(by)} |")
     return lines
 
 

@@ -57,6 +57,13 @@ def _moved(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(a - b, axis=-1).mean())
 
 
+def _adopt(out: dict[str, np.ndarray], scratch: dict[str, np.ndarray], idx: np.ndarray) -> None:
+    """Frames ``idx`` of ``scratch`` (:meth:`Tracker._estimated_apart`) into ``out``, as tracked estimates."""
+    for key in out:
+        out[key][idx] = scratch[key][idx]
+    out["source"][idx] = TRACKED
+
+
 def padded_size(n: int, chunk: int) -> int:
     """The batch size ``n`` frames are padded to for traced graphs: the next power of two, at most the
     chunk's size. A few traced graphs (and their oneDNN kernels) serve every batch, and padding costs under 2x:
@@ -468,15 +475,21 @@ class Tracker:
         if r.found and _moved(r.keypoints, last) < best:
             best = _moved(r.keypoints, last)
             self._take(frames, out, i, r, max(r.confidence, out["confidence"][i]))
-        idx, scratch = np.array([i]), {key: v.copy() for key, v in out.items()}
-        scratch["found"][i] = False
-        self._estimate(frames, idx, last.mean(0, keepdims=True).astype(np.float64), scratch, vouch_all=True)
+        idx = np.array([i])
+        scratch = self._estimated_apart(frames, idx, last.mean(0, keepdims=True).astype(np.float64), out)
         if scratch["found"][i] and _moved(scratch["keypoints_raw"][i], last) < best:
             best = _moved(scratch["keypoints_raw"][i], last)
-            for key in out:
-                out[key][i] = scratch[key][i]
-            out["source"][i] = TRACKED
+            _adopt(out, scratch, idx)
         return best <= limit
+
+    def _estimated_apart(self, frames: np.ndarray, idx: np.ndarray, centres: np.ndarray,
+                         out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """A copy of ``out`` with frames ``idx`` estimated again at ``centres`` (m, 3), found only where the
+        verifier vouches (``vouch_all``); ``out`` itself untouched, for the caller to adopt what it keeps."""
+        scratch = {key: v.copy() for key, v in out.items()}
+        scratch["found"][idx] = False
+        self._estimate(frames, idx, centres, scratch, vouch_all=True)
+        return scratch
 
     def _retry_at_last(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
         """Frames not found (but for still ones), estimated again at the centre of the last found frame before them, in
@@ -491,12 +504,9 @@ class Tracker:
         ok = np.isfinite(starts).all(1)
         if not ok.any():
             return
-        idx, scratch = miss[ok], {key: v.copy() for key, v in out.items()}
-        self._estimate(frames, idx, starts[ok].astype(np.float64), scratch, vouch_all=True)
-        keep = idx[self.verified[idx]]
-        for key in out:
-            out[key][keep] = scratch[key][keep]
-        out["source"][keep] = TRACKED
+        idx = miss[ok]
+        scratch = self._estimated_apart(frames, idx, starts[ok].astype(np.float64), out)
+        _adopt(out, scratch, idx[self.verified[idx]])
 
     def _guesses(self, frames: np.ndarray) -> list[np.ndarray | None]:
         """Per frame a first centre (3,) mm from the foreground blob chosen by the previous frame's
