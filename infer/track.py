@@ -57,6 +57,11 @@ def _moved(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(a - b, axis=-1).mean())
 
 
+def _off(keypoints: np.ndarray, refs: tuple[np.ndarray, ...]) -> float:
+    """How far (mm, :func:`_moved`) keypoints (T, 3) lie from the nearest of the expected ``refs``."""
+    return min(_moved(keypoints, r) for r in refs)
+
+
 def _adopt(out: dict[str, np.ndarray], scratch: dict[str, np.ndarray], idx: np.ndarray) -> None:
     """Frames ``idx`` of ``scratch`` (:meth:`Tracker._estimated_apart`) into ``out``, as tracked estimates."""
     for key in out:
@@ -128,6 +133,7 @@ class Tracker:
         self.still = np.zeros(0, bool)  # per frame of the chunk: its guess is the last centre (no blob left)
         self.verified = np.zeros(0, bool)
         self.prev: tuple[np.ndarray, np.ndarray] | None = None  # the last chunk's last frame and its keypoints (NaN: lost)
+        self.velocity = np.zeros(3)  # mm a frame of the keypoint centroid where the last chunk ended on a plausible frame
         self.fg = None if background is None else Foreground(
             k, self.cube, background, noise, settings.stride, settings.fg_mm, settings.noise_k, settings.fg_max_mm,
             settings.min_area, settings.min_density)
@@ -446,39 +452,48 @@ class Tracker:
             self._check_jumps(frames, out)
 
     def _check_jumps(self, frames: np.ndarray, out: dict[str, np.ndarray]) -> None:
-        """Top views, in order: a found estimate whose keypoints moved more than ``max_step`` cubes a frame from the
-        last plausible found frame's (at most ``still_gap`` back) is checked by :meth:`_recheck`. A blob of what moved
-        can be part of a body (the head of a mouse that sits still otherwise), and a crop centred there gave estimates
-        40-70 mm off, each the next frame's start, while per-frame detection was within 3 mm (but for a few frames,
-        60-70 mm off); a mouse moves under 0.15 cube a frame at 30 fps. Not front views: tracked there without a
-        verifier, the estimator's own detection is the nearest surface (the hand's body or forearm, 220 mm off on
-        the bench's sequences), and checked against it the hand's tracked error went from 44.8 to 92.4 mm."""
+        """Top views, in order: a found estimate whose keypoints lie more than ``max_step`` cubes a frame both from the
+        last plausible found frame's (at most ``still_gap`` back) and from where that frame's velocity (from the
+        plausible frame before it) would have taken them is checked by :meth:`_recheck`. A blob of what moved can be
+        part of a body (the head of a mouse that sits still otherwise), and a crop centred there gave estimates 40-70 mm
+        off, each the next frame's start, while per-frame detection was within 3 mm (but for a few frames, 60-70 mm
+        off); a mouse moves under 0.15 cube a frame at 30 fps, a fish in a burst faster. Not front views: tracked there
+        without a verifier, the estimator's own detection is the nearest surface (the hand's body or forearm, 220 mm
+        off on the bench's sequences), and checked against it the hand's tracked error went from 44.8 to 92.4 mm."""
         if self.floor is None:
             return
         last_i, last = (-1, self.prev[1]) if self.prev is not None else (0, None)
+        velocity = self.velocity
         for i in np.flatnonzero(out["found"]):
             gap = i - last_i
             if last is not None and np.isfinite(last).all() and gap <= self.s.still_gap:
+                refs = (last, last + velocity * gap)
                 limit = self.s.max_step * self.cube * gap
-                if _moved(out["keypoints_raw"][i], last) > limit and not self._recheck(frames, i, last, limit, out):
+                if _off(out["keypoints_raw"][i], refs) > limit and not self._recheck(frames, i, refs, limit, out):
                     continue  # still implausible: not the reference for the frames after it
+                velocity = (out["keypoints_raw"][i].mean(0) - last.mean(0)).astype(np.float64) / gap
+            else:
+                velocity = np.zeros(3)
             last_i, last = i, out["keypoints_raw"][i]
+        self.velocity = velocity if last_i == len(frames) - 1 else np.zeros(3)
 
-    def _recheck(self, frames: np.ndarray, i: int, last: np.ndarray, limit: float, out: dict[str, np.ndarray]) -> bool:
-        """Whether frame ``i``'s estimate, which moved more than ``limit`` mm from keypoints ``last``, is plausible
-        once replaced by the nearest to ``last`` of: itself, the estimator's own estimate of the frame alone, and one
-        at ``last``'s centroid (vouched for by the verifier where there is one). Not taken as a move where that
-        estimate agrees with the tracked one: on the mouse's sequences both were wrong together (tracked 3.84 ->
-        9.93 mm). A cut in a recording (the bench's repeated sequence) is re-estimated for ``still_gap`` frames."""
+    def _recheck(self, frames: np.ndarray, i: int, refs: tuple[np.ndarray, ...], limit: float,
+                 out: dict[str, np.ndarray]) -> bool:
+        """Whether frame ``i``'s estimate, more than ``limit`` mm from each of the expected keypoints ``refs`` (the last
+        plausible frame's, then moved on at its velocity), is plausible once replaced by the nearest to them
+        (:func:`_off`) of: itself, the estimator's own estimate of the frame alone, and one at the last frame's centroid
+        (vouched for by the verifier where there is one). Not taken as a move where that estimate agrees with the
+        tracked one: on the mouse's sequences both were wrong together (tracked 3.84 -> 9.93 mm). A cut in a recording
+        (the bench's repeated sequence) is re-estimated for ``still_gap`` frames."""
         r = self.est.estimate_batch([frames[i]], [self.k], para_first=False)[0]
-        best = _moved(out["keypoints_raw"][i], last)
-        if r.found and _moved(r.keypoints, last) < best:
-            best = _moved(r.keypoints, last)
+        best = _off(out["keypoints_raw"][i], refs)
+        if r.found and _off(r.keypoints, refs) < best:
+            best = _off(r.keypoints, refs)
             self._take(frames, out, i, r, max(r.confidence, out["confidence"][i]))
         idx = np.array([i])
-        scratch = self._estimated_apart(frames, idx, last.mean(0, keepdims=True).astype(np.float64), out)
-        if scratch["found"][i] and _moved(scratch["keypoints_raw"][i], last) < best:
-            best = _moved(scratch["keypoints_raw"][i], last)
+        scratch = self._estimated_apart(frames, idx, refs[0].mean(0, keepdims=True).astype(np.float64), out)
+        if scratch["found"][i] and _off(scratch["keypoints_raw"][i], refs) < best:
+            best = _off(scratch["keypoints_raw"][i], refs)
             _adopt(out, scratch, idx)
         return best <= limit
 

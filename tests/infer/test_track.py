@@ -326,6 +326,25 @@ def test_an_estimate_that_jumped_from_the_last_frame_is_estimated_again(seq, run
     assert np.abs(out["twists"][5]).max() > 0
 
 
+def test_a_fast_steady_move_is_not_taken_for_a_jump(seq, run: Path) -> None:
+    """Keypoints carried 0.3 cube a frame along x (twice ``max_step``: a fish's burst), with frame 5's reversed: the
+    first step cannot be foreseen and is checked, then each frame lies where the last one's velocity takes it and
+    only the flip is checked again. Checked against the last position alone, every frame was (the fish's recording
+    at 8x its speed: tracked 1.04 mm without the check, 1.63 with it, 1.09 now)."""
+    rec, _ = seq
+    est = PoseEstimator.load(run)
+    tracker = Tracker(est, rec.intrinsics, None, TrackSettings(chunk=8))
+    step = np.array([0.3 * est.cube_mm, 0.0, 0.0])
+    kps = (rec.keypoints[0][None] + np.arange(8)[:, None, None] * step).astype(np.float32)
+    kps[5] = kps[5][::-1]
+    out = {"found": np.ones(8, bool), "source": np.ones(8, np.int8), "confidence": np.ones(8, np.float32),
+           "center": kps.mean(1), "keypoints_raw": kps.copy()}
+    checked: list[int] = []
+    tracker._recheck = lambda frames, i, refs, limit, out: checked.append(int(i)) or i != 5  # the flip stays implausible
+    tracker._check_jumps(rec.frames[:8], out)
+    assert checked == [1, 5], checked
+
+
 def test_a_front_view_chain_follows_the_hand_not_the_forearm_behind_it() -> None:
     """A drawn front view: a hand (a disc 600 mm away) moving right 1 px a frame at the end of a forearm (a bar 5 mm
     farther, to the left edge). The nearest surface's centre of mass in the cube lies down the forearm, so a
