@@ -83,7 +83,8 @@ def plan(obj: str, size: str, data: Path, runs: Path, workers: int, seq_steps: i
                                                           "--n", str(MAZE_FRAMES), "--out", str(data / "mouse" / "test_full_mazes"),
                                                           "--workers", str(workers), "--quiet", "full_frame=true",
                                                           f"shard_size={-(-MAZE_FRAMES // FULL_SHARDS)}",
-                                                          "frames.absent=0.1", f"arena.kinds=[{','.join(MAZES)}]"]))
+                                                          "frames.absent=0.1", "frames.background=true",
+                                                          f"arena.kinds=[{','.join(MAZES)}]"]))
     where = [f"data={data}", f"runs={runs}"]
     steps += [Step(f"{obj}: train {m}", ["-m", "train", "--object", obj, "--method", m, "--preset", "fast", "--quiet", *where,
                                          *FAST, *([f"seq.steps={seq_steps}"] if m == "seq" else []),
@@ -300,6 +301,13 @@ def study_speed(run: Path, path: Path, k: Any, tmp: Path, copies: int = 8, jobs:
             "warm_fps": res.warm_fps}
 
 
+def _modes(folder: Path) -> tuple[str, ...]:
+    """Without a background, and with each frame's own empty view where the split stores one (frames.background)."""
+    from synth.shards import Split
+
+    return ("none", "sample") if "background" in Split(folder).keys else ("none",)
+
+
 def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
     """Every figure of one object (runs trained by :func:`plan`)."""
     from infer import recentring
@@ -309,13 +317,14 @@ def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
     for method in ("para", "seq"):
         run = runs / obj / f"{method}-fast"
         crop = crop_error(run, root / "test")
-        entry = {"crop": crop, "full_frames": full_frame_figures(run, root / "test_full", crop["keypoints"], ("none",)),
+        entry = {"crop": crop, "full_frames": full_frame_figures(run, root / "test_full", crop["keypoints"], _modes(root / "test_full")),
                  # single frames of recordings: without, and with the recording's own background (its median)
                  "sequence_frames": full_frame_figures(run, root / "sequences", crop["keypoints"], ("none", "sequence"))}
         if method == "para":  # detection does not depend on the pose network
             entry["detect_ms"] = detection_times(run, [root / "test_full", root / "sequences"])
         if obj == "mouse":
-            entry["held_out_mazes"] = full_frame_figures(run, root / "test_full_mazes", crop["keypoints"], ("none",))
+            mazes = root / "test_full_mazes"
+            entry["held_out_mazes"] = full_frame_figures(run, mazes, crop["keypoints"], _modes(mazes))
         if method == "seq":
             entry["tracking"] = tracking(run, root / "sequences", crop["keypoints"])
             if (runs / obj / "verifier-fast").is_dir():  # the same without the learned detection, for comparison
@@ -401,7 +410,7 @@ def full_frame_table(all_res: dict[str, dict[str, Any]], key: str) -> list[str]:
                 continue
             crop = entry["crop"]["mean_mm"]
             for det, figures in entry[key].items():
-                for mode, label in (("none", "none"), ("sequence", "the recording's median")):
+                for mode, label in (("none", "none"), ("sample", "its empty view"), ("sequence", "the recording's median")):
                     if mode in figures:
                         lines.append(f"| {obj} | {method} | {crop:.2f} | {DETECTION_LABELS[det]} | {label} | "
                                      f"{_ff_cells(figures[mode], crop)} |")

@@ -32,7 +32,8 @@ FULL_FRAMES = {"full": 500, "table": 200, "small": 400}  # test_full: full frame
 # test_full in this many shards, each of one camera in turn (synth.render.SampleMaker.shard_sensor): a mouse's four cameras
 # four shards each (its 100 frames in 2 shards of 50 had the PrimeSense and the 848 x 480 RealSense only)
 FULL_SHARDS = 16
-FULL_MIX = ["frames.absent=0.1", "frames.partial=0.1", "frames.touching=0.2"]  # test_full's labelled fractions
+# test_full's labelled fractions, and each frame's empty view beside it (detection measured with a background too)
+FULL_MIX = ["frames.absent=0.1", "frames.partial=0.1", "frames.touching=0.2", "frames.background=true"]
 SEQUENCES = {"full": (16, 48), "table": (8, 48), "small": (4, 32)}  # sequences: (count, frames each)
 
 

@@ -351,16 +351,19 @@ class SampleMaker:
     def render(self, frames: list[Frame], full: bool) -> list[dict[str, np.ndarray]]:
         """Clean crop (and full frame) depth and object masks of each frame, in one batch.
         ``roi_render=false`` (the naive path, for benchmarks): the full frame only, cropped here."""
+        empty = full and self.s.frames.background
         if not self.s.roi_render:
-            return [self._naive(f, r) for f, r in zip(frames, self._views(frames, crop=False), strict=True)]
-        return self._views(frames, crop=True, full=full)
+            return [self._naive(f, r) for f, r in zip(frames, self._views(frames, crop=False, empty=empty), strict=True)]
+        return self._views(frames, crop=True, full=full, empty=empty)
 
     def _naive(self, f: Frame, r: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         box, _ = self.crop_of(f)
         cut = lambda a: crop_from_frame(a, f.sensor.k, box, self.s.crop_px)  # noqa: E731
         return {**r, "crop": cut(r["full"]), "crop_mask": cut(r["full_mask"].astype(np.uint8)) > 0, "naive": True}
 
-    def _views(self, frames: list[Frame], crop: bool = True, full: bool = True) -> list[dict[str, np.ndarray]]:
+    def _views(self, frames: list[Frame], crop: bool = True, full: bool = True, empty: bool = False) -> list[dict[str, np.ndarray]]:
+        """Per frame its views rendered in one batch: the crop, the full frame, and ``empty``: the full frame
+        without the object (its background)."""
         geos, views = [], []
         names = [n for n, on in (("crop", crop), ("full", full)) if on]
         for f in frames:
@@ -375,6 +378,11 @@ class SampleMaker:
             for name in names:
                 r[name], r[f"{name}_mask"] = next(out)
             result.append(r)
+        if empty:  # a batch of their own: the views above are drawn to the same pixels as without them
+            geos = [self.scene.geometry(None, f.shapes, f.sensor.k) for f in frames]
+            drawn = self.scene.render_many(geos, [(i, f.sensor.k, NEAR, FAR) for i, f in enumerate(frames)])
+            for r, (depth, _) in zip(result, drawn, strict=True):
+                r["empty"] = depth
         return result
 
     def visibility(self, depth: np.ndarray, uv: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -446,7 +454,19 @@ class SampleMaker:
                 full[water_dropout(full, k, f.water[0], f.water[1], 1.0)] = 0
             out["full"] = to_mm16(full)
             out["object_px"] = np.int32(r["full_mask"].sum())
+        if "empty" in r:
+            out["background"] = self.empty_view(rng, f, r["empty"])
         return out
+
+    def empty_view(self, rng: np.random.Generator, f: Frame, clean: np.ndarray) -> np.ndarray:
+        """The rendered view without the object (m) as the sensor records it (mm), with noise of its own: drawn
+        from a child of ``rng``, so the frame's own draws are the same with or without it."""
+        child = rng.spawn(1)[0]
+        k = f.sensor.k
+        depth = apply_noise(clean, k, self.s.noise, child, 1.0, f.sensor.model, f.sensor.range_m, 0.0)
+        if f.water is not None:
+            depth[water_dropout(depth, k, f.water[0], f.water[1], 1.0)] = 0
+        return to_mm16(depth)
 
     # --- samples --------------------------------------------------------------------------------
 

@@ -230,6 +230,9 @@ class Frames:
     absent: Fraction = 0.0
     partial: Fraction = 0.0
     touching: Fraction = 0.2
+    # also store the same view without the object ("background", mm): an empty-arena frame with its own sensor
+    # noise, as a lab records before the animal goes in, so that detection with a background can be measured
+    background: bool = False
 
     def __post_init__(self) -> None:
         if not self.cameras:

@@ -83,6 +83,23 @@ def test_absent_frame_differs_from_the_same_frame_with_the_object_only_on_its_pi
         assert np.isnan(s["keypoints"]).all() and not s["visible"].any() and s["full"].any()
 
 
+def test_a_stored_background_is_the_same_view_without_the_object() -> None:
+    """frames.background=true: the frames are the same bytes as without it; their background is farther than the
+    frame under every keypoint in view (the floor under the body), and elsewhere within the sensor's noise."""
+    plain = _maker("mouse", "full_frame=true", "frames.touching=0").samples(shard_rng(0, "bg", 0), 3)
+    with_bg = _maker("mouse", "full_frame=true", "frames.touching=0", "frames.background=true").samples(shard_rng(0, "bg", 0), 3)
+    for a, b in zip(plain, with_bg, strict=True):
+        assert "background" not in a and b["background"].shape == b["full"].shape
+        for key in ("full", "depth", "keypoints"):
+            np.testing.assert_array_equal(a[key], b[key])
+        frame, bg = b["full"].astype(np.float64), b["background"].astype(np.float64)
+        u, v = np.round(b["uv_frame"][b["visible"] > 0]).astype(int).T
+        under = (frame[v, u] > 0) & (bg[v, u] > 0)
+        assert under.sum() >= 3 and (bg[v, u][under] - frame[v, u][under] > 10).all(), bg[v, u] - frame[v, u]
+        both = (frame > 0) & (bg > 0)
+        assert np.median(np.abs(frame - bg)[both]) <= 3.0  # two noise draws of the same surfaces
+
+
 def test_a_held_out_arena_kind_never_appears() -> None:
     train = _maker("mouse", "arena.kinds=[open_square, home_cage]", "arena.reuse=2").samples(shard_rng(0, "train", 0), 24)
     assert {int(s["arena"]) for s in train} == {KINDS.index("open_square"), KINDS.index("home_cage")}
