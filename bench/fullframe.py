@@ -61,7 +61,8 @@ VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were mad
                  "(each step's commit is in `results/fullframe/steps.json`: the mouse's steps in one `--no-measure` invocation, "
                  "the fish's and the hand's in another, beside the mouse's for its last minutes, then every measurement in one "
                  "`--measure-only` alone; the mouse's para trained beside the fish's first, stopped, para: 1081 s against "
-                 "184-217 s alone).")
+                 "184-217 s alone). test_full and the held-out mazes were rendered again at `99e01f9` with each frame's empty view "
+                 "(`frames.background=true`): their frames are the same bytes as before, checked frame by frame.")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
