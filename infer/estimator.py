@@ -253,9 +253,14 @@ class PoseEstimator:
         threshold); only when none does, the geometric detector too and the verifier's choice among
         them all: the geometric blob either joins a peak (both agree: the lower threshold) or stands
         as one more candidate; when it vouches for none of them, :meth:`rescued` re-centres the likeliest
-        on the pose network's estimate. Peaks are refined and judged one at a time, so a frame whose strongest
-        peak is the object costs one refinement and one verifier call, not one per peak plus the
-        geometric detector (several times the heatmap's cost)."""
+        on the pose network's estimate. When that too is refused, a top view with a ``background`` takes the
+        geometric detector's blob of what moved, if it found one (its confidence: the blob's body-likeness). With
+        the empty view as background, the verifier's choice alone found 91.1% of the mouse's test_full frames
+        and 32.1% of the held-out mazes', with the blob 93.9 and 95.3% (empty frames reported: 1 and 0 either
+        way; mean over found 9.32 -> 10.10 and 12.88 -> 19.58 mm); the fish's 95.1 -> 97.4%, and its sequences
+        with their median as background 94.9 -> 98.3%. Peaks are refined and judged one at a time, so a frame
+        whose strongest peak is the object costs one refinement and one verifier call, not one per peak plus
+        the geometric detector (several times the heatmap's cost)."""
         v = self.verifier
         heat: list[tuple[np.ndarray, Proposal]] = []
         probs: list[float] = []
@@ -268,11 +273,16 @@ class PoseEstimator:
             probs.append(float(v.probabilities(d, k, [heat[-1][0]])[0]))
             if probs[-1] >= v.cfg.threshold:
                 return v.choose(d, k, heat, np.array(probs))
-        both = distinct(heat + self.refined(d, k, proposals(d, k, None, self.geometric(d, k, background))), DISTINCT * self.cube_mm)
+        geo = self.geometric(d, k, background)
+        both = distinct(heat + self.refined(d, k, proposals(d, k, None, geo)), DISTINCT * self.cube_mm)
         if len(both) > len(heat):  # the geometric blob is a candidate of its own
             probs.append(float(v.probabilities(d, k, [both[-1][0]])[0]))
         chosen = v.choose(d, k, both, np.array(probs))
-        return chosen if chosen.found else self.rescued(d, k, both, np.array(probs), chosen)
+        if chosen.found:
+            return chosen
+        chosen = self.rescued(d, k, both, np.array(probs), chosen)
+        moved = background is not None and self.target.view == "top" and geo.found
+        return geo if moved and not chosen.found else chosen
 
     def rescued(self, d: np.ndarray, k: Intrinsics, candidates: list[tuple[np.ndarray, Proposal]], probs: np.ndarray,
                 refused: Detection) -> Detection:

@@ -275,6 +275,25 @@ def test_refused_candidates_are_judged_again_where_the_pose_network_recentres_th
     assert est.verifier.judged[len(peaks):] == ([moves.get(top, top)] if probs[top] >= RESCUE_MIN else [])
 
 
+@pytest.mark.parametrize("view, background, found", [
+    ("top", True, True),  # every candidate refused (the rescue too), but what moved is the object
+    ("top", False, False),  # without a background the blob is one more candidate, refused as the others
+    ("front", True, False),  # a front view's blob is the nearest layer, no evidence of its own
+])
+def test_with_a_background_a_top_views_blob_of_what_moved_stands_where_the_verifier_refuses_all(view, background, found):
+    """A held-out maze's mouse: the verifier refuses the peak and the blob (0.6 and 0.7 against 0.9, and 0.6 once
+    re-centred); a top view with a background takes the geometric detector's blob of what moved, as it is."""
+    d, k = np.zeros((8, 8), np.float32), SMALL
+    est = _Proposers([0.0], 60.0, {0.0: 0.6, 60.0: 0.7})
+    est.target = SimpleNamespace(view=view)
+    got = est.verified(d, k, np.zeros((8, 8), np.float32) if background else None)
+    assert got.found == found
+    if found:
+        assert got is est.blob
+    else:
+        assert "below the verifier's threshold" in got.reason
+
+
 def test_a_proposal_on_a_fish_mid_water_stays_a_candidate_where_refinement_finds_no_floor():
     """A body filling the ball that the floor is fitted in (a fish above a tank bottom that lies beyond the cube): training's
     centring finds no points in the floor band above the plane it fitted, which is the body's own. The proposal stays at its
