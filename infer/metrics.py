@@ -13,6 +13,7 @@ import torch
 from infer.estimator import PoseEstimator
 from infer.fullframe_eval import evaluate_full_frames
 from infer.timing import calls_per_second
+from synth.shards import Split
 from train.data import Prepared
 
 
@@ -79,11 +80,16 @@ def network_fps(est: PoseEstimator, data: Prepared, batch: int, repeats: int = 2
 def full_frames(est: PoseEstimator, folder: Path, keypoints: list[int], limit: int = 200) -> dict[str, Any]:
     """Through detection on the full frames of a test_full split (:func:`infer.fullframe_eval.evaluate_full_frames`,
     no background): the found rate beside the mean over found frames, false positives on empty frames,
-    the whole pipeline's frames/s at batch 1."""
+    the whole pipeline's frames/s at batch 1; where the split stores each frame's empty view, the same
+    figures with it as background too ("with_background")."""
     if not (Path(folder) / "manifest.json").is_file():
         return {}
-    res = evaluate_full_frames(est, folder, modes=("none",), limit=limit, keypoints=keypoints)
-    return {k: v for k, v in res["none"].items() if k != "per_frame"}
+    modes = ("none", "sample") if "background" in Split(Path(folder)).keys else ("none",)
+    res = evaluate_full_frames(est, folder, modes=modes, limit=limit, keypoints=keypoints)
+    out = {k: v for k, v in res["none"].items() if k != "per_frame"}
+    if "sample" in res:
+        out["with_background"] = {k: v for k, v in res["sample"].items() if k != "per_frame"}
+    return out
 
 
 def seq_resets(run: Path) -> list[int] | None:

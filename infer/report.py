@@ -9,10 +9,13 @@ from train.methods import METHODS, NAMES
 
 
 def _full(ff: dict[str, Any]) -> str:
+    """Mean over found frames beside the found rate (and empty frames reported), then the same with each frame's
+    empty view as background where the split has one."""
     if not ff or ff.get("mean_mm_found") is None:
         return "-"
     empty = f", {ff['false_positives']}/{ff['frames_without_object']} empty frames reported" if ff.get("frames_without_object") else ""
-    return f"{ff['mean_mm_found']:.1f} ({100 * ff['found_rate']:.1f}% found{empty})"
+    bg = ff.get("with_background")
+    return f"{ff['mean_mm_found']:.1f} ({100 * ff['found_rate']:.1f}% found{empty})" + (f"; with its empty view {_full(bg)}" if bg else "")
 
 
 def table(results: dict[str, Any], subset: str) -> list[str]:
@@ -57,8 +60,9 @@ def markdown(results: dict[str, Any], sets: dict[str, str], has_seq: bool) -> st
     md = [f"# {obj}: synthetic test split ({n} frames, preset {results['preset']})", "",
           "Mean keypoint error in mm over the table's keypoints and all frames (the paper's metric), median and worst frame. "
           "Network FPS: the network alone on prepared crops, batch 1 and 64, on this machine. Full frames: the test_full "
-          "split through detection; the mean is over the frames where the object was found, beside the found rate. "
-          "Pipeline FPS: detection, crops and network on full frames at batch 1.", ""]
+          "split through detection; the mean is over the frames where the object was found, beside the found rate, without a "
+          "background and, where the split stores each frame's empty view, with it as background. "
+          "Pipeline FPS: detection, crops and network on full frames at batch 1, without a background.", ""]
     for key, title in sets.items():
         md += [f"## {title}", "", *table(results, key), ""]
     resets = {m: r.get("stages_reset") for m, r in results["methods"].items() if r.get("stages_reset") is not None}

@@ -94,6 +94,7 @@ def tiny_data(tmp_path_factory) -> Path:
     settings = settings_for(skeletons.load("mouse"), ["crop_px=48", "shard_size=160", "placement.yaw=90", *cage])
     for split, n in (("train", 320), ("val", 64), ("test", 32)):
         generate(Job("mouse", settings, split, n, root / "mouse" / split), workers=1, progress=False)
-    full = settings_for(skeletons.load("mouse"), ["crop_px=48", "shard_size=6", "placement.yaw=90", "full_frame=true"])
+    full = settings_for(skeletons.load("mouse"), ["crop_px=48", "shard_size=6", "placement.yaw=90", "full_frame=true",
+                                                  "frames.background=true"])
     generate(Job("mouse", full, "test_full", 6, root / "mouse" / "test_full"), workers=1, progress=False)
     return root

@@ -42,6 +42,11 @@ def test_one_keypoint_set_per_table_and_found_rate_beside_full_frame_means() -> 
     rows = table(_res(), "nyu14")
     assert rows[0].count("network FPS") == 2 and "pipeline FPS b=1" in rows[0]
     assert rows[2] == "| deep-L2S-seq | 12.50 | 11.00 | 40.0 | 9.0 (95.0% found, 1/4 empty frames reported) | 120 | 900 | 40 |"
+    res = _res()  # a split with each frame's empty view: the same figures with it as background, in the same cell
+    res["methods"]["seq"]["full_frames"]["with_background"] = {**res["methods"]["seq"]["full_frames"], "found_rate": 1.0,
+                                                               "mean_mm_found": 8.0, "false_positives": 0}
+    assert ("| 9.0 (95.0% found, 1/4 empty frames reported); with its empty view 8.0 (100.0% found, 0/4 empty frames "
+            "reported) | 120 |") in table(res, "nyu14")[2]
     md = markdown(_res(), {"nyu14": "NYU-14", "all": "all 23 keypoints"}, True)
     assert "## NYU-14" in md and "## all 23 keypoints" in md and "| deep-L2S-seq | 11.25 |" in md
     assert "2 of 23 stages reset to the identity by validation (stages 3, 7)." in md
