@@ -362,8 +362,8 @@ class SampleMaker:
         return {**r, "crop": cut(r["full"]), "crop_mask": cut(r["full_mask"].astype(np.uint8)) > 0, "naive": True}
 
     def _views(self, frames: list[Frame], crop: bool = True, full: bool = True, empty: bool = False) -> list[dict[str, np.ndarray]]:
-        """Per frame its views rendered in one batch: the crop, the full frame, and ``empty``: the full frame
-        without the object (its background)."""
+        """Per frame its crop and full frame, rendered in one batch; with ``empty``, also the full frame without
+        the object (its background), in a second batch."""
         geos, views = [], []
         names = [n for n, on in (("crop", crop), ("full", full)) if on]
         for f in frames:
