@@ -302,30 +302,25 @@ def study_speed(run: Path, path: Path, k: Any, tmp: Path, copies: int = 8, jobs:
             "warm_fps": res.warm_fps}
 
 
-def _modes(folder: Path) -> tuple[str, ...]:
-    """Without a background, and with each frame's own empty view where the split stores one (frames.background)."""
-    from synth.shards import Split
-
-    return ("none", "sample") if "background" in Split(folder).keys else ("none",)
-
-
 def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
     """Every figure of one object (runs trained by :func:`plan`)."""
     from infer import recentring
+    from infer.fullframe_eval import background_modes
 
     root = data / obj
     res: dict[str, Any] = {"object": obj}
     for method in ("para", "seq"):
         run = runs / obj / f"{method}-fast"
         crop = crop_error(run, root / "test")
-        entry = {"crop": crop, "full_frames": full_frame_figures(run, root / "test_full", crop["keypoints"], _modes(root / "test_full")),
+        test_full = root / "test_full"
+        entry = {"crop": crop, "full_frames": full_frame_figures(run, test_full, crop["keypoints"], background_modes(test_full)),
                  # single frames of recordings: without, and with the recording's own background (its median)
                  "sequence_frames": full_frame_figures(run, root / "sequences", crop["keypoints"], ("none", "sequence"))}
         if method == "para":  # detection does not depend on the pose network
             entry["detect_ms"] = detection_times(run, [root / "test_full", root / "sequences"])
         if obj == "mouse":
             mazes = root / "test_full_mazes"
-            entry["held_out_mazes"] = full_frame_figures(run, mazes, crop["keypoints"], _modes(mazes))
+            entry["held_out_mazes"] = full_frame_figures(run, mazes, crop["keypoints"], background_modes(mazes))
         if method == "seq":
             entry["tracking"] = tracking(run, root / "sequences", crop["keypoints"])
             if (runs / obj / "verifier-fast").is_dir():  # the same without the learned detection, for comparison

@@ -28,6 +28,12 @@ MODES = ("none", "sample", "sequence")  # where a background comes from
 MIN_EMPTY = 3  # a sequence's frames without the object make its background when it has this many
 
 
+def background_modes(folder: str | Path) -> tuple[str, ...]:
+    """The background modes a split can be measured in: none, and its frames' own empty views ("sample")
+    where it stores them (synth's ``frames.background``)."""
+    return ("none", "sample") if "background" in Split(Path(folder)).keys else ("none",)
+
+
 def frame_intrinsics(split: Split, sample: dict[str, np.ndarray]) -> Intrinsics:
     """The sample's own full-frame intrinsics, else the manifest's camera."""
     if "frame_intrinsics" in sample:

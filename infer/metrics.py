@@ -11,9 +11,8 @@ import numpy as np
 import torch
 
 from infer.estimator import PoseEstimator
-from infer.fullframe_eval import evaluate_full_frames
+from infer.fullframe_eval import background_modes, evaluate_full_frames
 from infer.timing import calls_per_second
-from synth.shards import Split
 from train.data import Prepared
 
 
@@ -84,8 +83,7 @@ def full_frames(est: PoseEstimator, folder: Path, keypoints: list[int], limit: i
     figures with it as background too ("with_background")."""
     if not (Path(folder) / "manifest.json").is_file():
         return {}
-    modes = ("none", "sample") if "background" in Split(Path(folder)).keys else ("none",)
-    res = evaluate_full_frames(est, folder, modes=modes, limit=limit, keypoints=keypoints)
+    res = evaluate_full_frames(est, folder, modes=background_modes(folder), limit=limit, keypoints=keypoints)
     out = {k: v for k, v in res["none"].items() if k != "per_frame"}
     if "sample" in res:
         out["with_background"] = {k: v for k, v in res["sample"].items() if k != "per_frame"}

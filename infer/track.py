@@ -487,13 +487,13 @@ class Tracker:
         (the bench's repeated sequence) is re-estimated for ``still_gap`` frames."""
         r = self.est.estimate_batch([frames[i]], [self.k], para_first=False)[0]
         best = _off(out["keypoints_raw"][i], refs)
-        if r.found and _off(r.keypoints, refs) < best:
-            best = _off(r.keypoints, refs)
+        if r.found and (off := _off(r.keypoints, refs)) < best:
+            best = off
             self._take(frames, out, i, r, max(r.confidence, out["confidence"][i]))
         idx = np.array([i])
         scratch = self._estimated_apart(frames, idx, refs[0].mean(0, keepdims=True).astype(np.float64), out)
-        if scratch["found"][i] and _off(scratch["keypoints_raw"][i], refs) < best:
-            best = _off(scratch["keypoints_raw"][i], refs)
+        if scratch["found"][i] and (off := _off(scratch["keypoints_raw"][i], refs)) < best:
+            best = off
             _adopt(out, scratch, idx)
         return best <= limit
 
