@@ -93,8 +93,8 @@ def _recentre(args: argparse.Namespace) -> int:
     est = PoseEstimator.load(args.run)
     got = recentring.calibrate(est, args.split, metrics.table_keypoints(est.skel)[1])
     for c in got["candidates"]:
-        rule = recentring.Recentring(c["iters"], c["pull"])
-        print(f"{rule.label:22s} mean {c['mean_mm']:7.2f} mm  median {c['median_mm']:7.2f} mm")
+        rule = recentring.Recentring(c["iters"], c["pull"], c["passes"])
+        print(f"{rule.label:32s} mean {c['mean_mm']:7.2f} mm  median {c['median_mm']:7.2f} mm")
     chosen = recentring.Recentring(**got["chosen"])
     print(f"{args.run}: re-centring {chosen.label}, on {got['frames']} frames of {args.split} -> {args.run / recentring.FILE}")
     return 0

@@ -33,14 +33,13 @@ from train.preprocess import denormalize_joints, object_crop, refine_center
 from train.run import load_model
 
 # Full frames: after the first estimate, crop again around its keypoint centroid (training crops are
-# centred on the true one; exactly where: the run's rule, infer.recentring) and estimate again. The
-# detected centre of a hand is pulled towards the forearm (median 40 mm off): test_full mean, para,
-# 100 frames, 0 -> 1 pass: hand 49.4 -> 21.8 mm, fish 3.28 -> 3.24, mouse 10.69 -> 10.89. For single
-# frames a seq run's passes before the last are its para alone (ParaPass): A/B on test_full, pipeline
-# FPS 1.12x (mouse) and 1.41x (hand); mean over found frames on 400 more frames per object mouse
-# 9.13 -> 9.17 mm, fish 4.38 -> 4.54 (+3.5%). The tracker keeps the whole network: with para first
-# the fish's sequences went 1.47 -> 2.14 mm.
-RECENTRE = 1
+# centred on the true one; exactly where, and how many times: the run's rule, infer.recentring; one pass
+# without it) and estimate again. The detected centre of a hand is pulled towards the forearm (median
+# 40 mm off): test_full mean, para, 100 frames, 0 -> 1 pass: hand 49.4 -> 21.8 mm, fish 3.28 -> 3.24,
+# mouse 10.69 -> 10.89. For single frames a seq run's passes before the last are its para alone
+# (ParaPass): A/B on test_full, pipeline FPS 1.12x (mouse) and 1.41x (hand); mean over found frames on
+# 400 more frames per object mouse 9.13 -> 9.17 mm, fish 4.38 -> 4.54 (+3.5%). The tracker keeps the
+# whole network: with para first the fish's sequences went 1.47 -> 2.14 mm.
 DETECTOR_RUN = "detector-fast"  # a learned centre detector's run folder, beside the pose run (runs/<object>/)
 VERIFIER_RUN = "verifier-fast"  # a detection verifier's run folder, beside the pose run
 DISTINCT = 0.2  # refined proposals nearer than this (cubes) to an earlier one are the same candidate
@@ -184,11 +183,11 @@ class ParaPass(nn.Module):
 class PoseEstimator:
     """Load a run (para, seq with its para, or any other method) and estimate poses."""
 
-    def __init__(self, run: Path, cfg, skel, model: torch.nn.Module, cube_mm: float, recentre: int = RECENTRE,
+    def __init__(self, run: Path, cfg, skel, model: torch.nn.Module, cube_mm: float, recentre: int | None = None,
                  detector: Path | None = None, verifier: Path | None = None, backend: str = "onnxruntime"):
         self.run, self.cfg, self.skel, self.model, self.cube_mm = run, cfg, skel, model.eval(), cube_mm
-        self.floor, self.recentre = floor_of(cfg), recentre
-        self.recentring = recentring.read(run)  # where the re-centring passes crop (infer.recentring)
+        self.floor, self._recentre = floor_of(cfg), recentre
+        self.recentring = recentring.read(run)  # where the re-centring passes crop, and how many (infer.recentring)
         self.target = Target.of(skel, cube_mm, cfg.gate_mm)
         self.centre = None if detector is None else CentreDetector.load(detector, self.target, backend)
         self.verifier = None if verifier is None else Verifier.load(verifier, self.target, backend)
@@ -198,10 +197,16 @@ class PoseEstimator:
             ParaPass(self.model), backend, f"{run}: its para pass", None if cache is None else cache / "para-pass")
         self._background: tuple[weakref.ref, Intrinsics, Grid, Plane | None] | None = None
 
+    @property
+    def recentre(self) -> int:
+        """Passes that re-centre the cube on the estimate: the run's (:attr:`recentring`) unless given."""
+        return self.recentring.passes if self._recentre is None else self._recentre
+
     @classmethod
-    def load(cls, run_dir: str | Path, recentre: int = RECENTRE, detector: str | Path | None = "auto",
+    def load(cls, run_dir: str | Path, recentre: int | None = None, detector: str | Path | None = "auto",
              verifier: str | Path | None = "auto", backend: str = "onnxruntime") -> PoseEstimator:
-        """``recentre``: passes that re-centre the cube on the estimate (see :meth:`estimate_batch`);
+        """``recentre``: passes that re-centre the cube on the estimate (see :meth:`estimate_batch`;
+        None: the run's, :mod:`infer.recentring`);
         ``detector``: which proposes the object (:func:`find_detector`: "geometric", "auto" or a
         learned detector's run folder); ``verifier``: which judges the proposals
         (:func:`find_verifier`: None, "auto" or a verifier's run folder); ``backend``: what runs the

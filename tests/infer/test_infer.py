@@ -251,11 +251,18 @@ def test_the_chosen_re_centring_is_the_one_whose_whole_pipeline_error_is_lowest(
     got = recentring.calibrate(est, folder, kps)
     split = Split(folder)
     assert got["frames"] == len(split)  # every tiny full frame holds the mouse and is found
+    assert len(got["candidates"]) == len(recentring.CANDIDATES) * recentring.MAX_PASSES
     for c in got["candidates"]:
-        est.recentring = recentring.Recentring(c["iters"], c["pull"])
+        est.recentring = recentring.Recentring(c["iters"], c["pull"], c["passes"])
+        assert est.recentre == c["passes"]
         errs = [np.linalg.norm(est.estimate(split[i]["full"], _camera(split, i)).keypoints - split[i]["keypoints"], axis=-1).mean()
                 for i in range(len(split))]
         assert c["mean_mm"] == pytest.approx(np.mean(errs), abs=1e-3)
-    means = [c["mean_mm"] for c in got["candidates"]]
-    assert got["chosen"] == {k: got["candidates"][int(np.argmin(means))][k] for k in ("iters", "pull")}
-    assert PoseEstimator.load(run).recentring == recentring.Recentring(**got["chosen"])
+    chosen = recentring.Recentring(**got["chosen"])
+    mean = {(c["iters"], c["pull"], c["passes"]): c["mean_mm"] for c in got["candidates"]}
+    per_rule = {(r.iters, r.pull): recentring.fewest_passes(np.array([mean[(r.iters, r.pull, p + 1)] for p in range(recentring.MAX_PASSES)]))
+                for r in recentring.CANDIDATES}
+    assert chosen.passes == per_rule[(chosen.iters, chosen.pull)]
+    assert mean[(chosen.iters, chosen.pull, chosen.passes)] == min(mean[(*r, p)] for r, p in per_rule.items())
+    assert PoseEstimator.load(run).recentring == chosen and PoseEstimator.load(run).recentre == chosen.passes
+    assert PoseEstimator.load(run, recentre=0).recentre == 0  # given, it wins over the run's
