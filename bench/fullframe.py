@@ -136,18 +136,27 @@ def crop_error(run: Path, test_dir: Path) -> dict[str, Any]:
     return {"set": name, "keypoints": kps, **{k: v for k, v in metrics.summary(crop.dist, kps).items() if k != "max_mm_per_frame"}}
 
 
-def full_frame_figures(run: Path, folder: Path, keypoints: list[int], modes: tuple[str, ...]) -> dict[str, Any]:
-    """Per detection (:data:`DETECTIONS`) infer.fullframe_eval's figures without the per-frame records."""
+def full_frame_figures(run: Path, folder: Path, keypoints: list[int], modes: tuple[str, ...], crops: Path) -> dict[str, Any]:
+    """Per detection (:data:`DETECTIONS`) infer.fullframe_eval's figures without the per-frame records, each
+    beside the same network at the true centre of the frames it found (:func:`infer.fullframe_eval.at_true_centre`),
+    and the pose network alone at batch 1 on the ``crops`` split's prepared crops, timed right after the pipeline."""
     from infer.estimator import PoseEstimator
-    from infer.fullframe_eval import evaluate_full_frames
+    from infer.fullframe_eval import at_true_centre, evaluate_full_frames, true_centre_errors
+    from infer.metrics import network_fps
+    from train.data import prepare
 
     out: dict[str, Any] = {}
+    true_centre, prepared = None, None
     for name, (detector, verifier) in DETECTIONS.items():
         est = PoseEstimator.load(run, detector=detector, verifier=verifier)
         if name != "geometric" and est.verifier is None:
             continue  # no verifier run beside the pose run
+        if true_centre is None:  # cropped at the true centre, detection plays no part
+            true_centre, prepared = true_centre_errors(est, folder, keypoints), prepare(crops, est.skel, est.cfg)
         res = evaluate_full_frames(est, folder, modes=modes, keypoints=keypoints, timing_repeats=TIMING_REPEATS)
-        out[name] = {m: {k: v for k, v in res[m].items() if k != "per_frame"} for m in modes} | {"frames": res["frames"]}
+        net = network_fps(est, prepared, 1)
+        out[name] = {m: {**{k: v for k, v in res[m].items() if k != "per_frame"}, **at_true_centre(res[m]["per_frame"], true_centre),
+                         "network_fps_batch1": net} for m in modes} | {"frames": res["frames"]}
     return out
 
 
@@ -313,14 +322,14 @@ def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
         run = runs / obj / f"{method}-fast"
         crop = crop_error(run, root / "test")
         test_full = root / "test_full"
-        entry = {"crop": crop, "full_frames": full_frame_figures(run, test_full, crop["keypoints"], background_modes(test_full)),
+        entry = {"crop": crop, "full_frames": full_frame_figures(run, test_full, crop["keypoints"], background_modes(test_full), root / "test"),
                  # single frames of recordings: without, and with the recording's own background (its median)
-                 "sequence_frames": full_frame_figures(run, root / "sequences", crop["keypoints"], ("none", "sequence"))}
+                 "sequence_frames": full_frame_figures(run, root / "sequences", crop["keypoints"], ("none", "sequence"), root / "test")}
         if method == "para":  # detection does not depend on the pose network
             entry["detect_ms"] = detection_times(run, [root / "test_full", root / "sequences"])
         if obj == "mouse":
             mazes = root / "test_full_mazes"
-            entry["held_out_mazes"] = full_frame_figures(run, mazes, crop["keypoints"], background_modes(mazes))
+            entry["held_out_mazes"] = full_frame_figures(run, mazes, crop["keypoints"], background_modes(mazes), root / "test")
         if method == "seq":
             entry["tracking"] = tracking(run, root / "sequences", crop["keypoints"])
             if (runs / obj / "verifier-fast").is_dir():  # the same without the learned detection, for comparison
@@ -341,8 +350,8 @@ def recentring_sentence(all_res: dict[str, dict[str, Any]]) -> str:
         return ""
     each = "; ".join(f"{obj} " + (next(iter(r.values())) if len(set(r.values())) == 1 else ", ".join(f"{m} {v}" for m, v in r.items()))
                      for obj, r in rules.items())
-    return ("The re-centring pass crops by each pose run's rule, chosen on `detect_val` (`infer recentre`, `infer.recentring`; "
-            f"training's is {TRAINING.label}): {each}. ")
+    return ("The re-centring passes crop by each pose run's rule, chosen with their number on `detect_val` (`infer recentre`, "
+            f"`infer.recentring`; training's is {TRAINING.label}): {each}. ")
 
 
 def _f(x: float | None, nd: int = 2) -> str:
@@ -353,7 +362,8 @@ def _ff_cells(ff: dict[str, Any], crop_mm: float) -> str:
     ratio = None if ff.get("mean_mm_found") is None else ff["mean_mm_found"] / crop_mm
     found = f"{100 * ff['found_rate']:.1f}% ({ff['found']}/{ff['frames_with_object']})"
     return (f"{found} | {_status_cell(ff)} | {_camera_cell(ff)} | {ff['false_positives']}/{ff['frames_without_object']} | "
-            f"{_f(ff.get('mean_mm_found'))} | {_f(ratio)} | {_f(ff.get('pipeline_fps_batch1'), 0)}")
+            f"{_f(ff.get('mean_mm_found'))} | {_f(ratio)} | {_f(ff.get('true_centre_mm_found'))} | "
+            f"{_f(ff.get('pipeline_fps_batch1'), 0)} | {_f(ff.get('network_fps_batch1'), 0)}")
 
 
 STATUS_LABELS = (("ok", "in view"), ("touching", "touching"), ("partial", "partly out of view"))  # touching: a wall, the desk
@@ -397,8 +407,9 @@ def full_frame_table(all_res: dict[str, dict[str, Any]], key: str) -> list[str]:
     beside the crop mean, their ratio (target <= 1.15 for seq) and the pipeline's FPS at batch 1."""
     lines = ["| object | method | crop mean (mm) | detection | background | found (of frames with the object) | "
              "found by status (mean over found) | found by camera (reported of empty) | reported in empty frames | "
-             "mean over found (mm) | / crop mean | pipeline FPS b=1 |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "mean over found (mm) | / crop mean | the same frames at the true centre (mm) | pipeline FPS b=1 | "
+             "its pose network alone b=1 (FPS) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for obj, res in all_res.items():
         for method in ("para", "seq"):
             entry = res.get(method, {})
@@ -509,9 +520,14 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "Errors over the report's keypoint set (NYU-14 for the hand). A mean over found frames always stands beside the found "
              "rate, and *found by status* splits the frames with the object into those wholly in view, touching (a wall; the hand: "
              "the desk or a held object) and partly out of view; pipeline FPS is the whole of `PoseEstimator.estimate` at batch 1 "
-             f"(detection, crops, network, re-centring, confidence), each frame's time the median of {TIMING_REPEATS} runs of it; "
+             f"(detection, crops, network, re-centring, confidence), each frame's time the median of {TIMING_REPEATS} runs of it, "
+             "beside *its pose network alone* at batch 1 on the test split's prepared crops, timed right after the pipeline (the "
+             "pipeline runs the detector's and the verifier's networks and one pose pass per re-centring too); "
              "this machine's speed drifts by 25-50% between passes, so compare FPS across commits only where they were measured "
-             "in one run (the README's figures for seq's network).", *([""] + [" ".join(again)] if again else []), "",
+             "in one run. *The same frames at the true centre*: the same pose run on the frames that row found, cropped at each "
+             "one's true keypoint centroid instead of the detection (refined and re-centred as a detection is): against the mean "
+             "over found it is what detection itself costs, and against the crop mean what the frames themselves cost (walls, "
+             "an edge of the view).", *([""] + [" ".join(again)] if again else []), "",
              "### Full frames through detection (test_full: a new arena and camera pose per frame)", "",
              *full_frame_table(all_res, "full_frames"), "",
              "### Frames of recordings, one at a time, without and with the recording's background (sequences split)", "",

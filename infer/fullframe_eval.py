@@ -158,6 +158,37 @@ def evaluate_full_frames(est: PoseEstimator, folder: str | Path, modes: tuple[st
     return out
 
 
+def true_centre_errors(est: PoseEstimator, folder: str | Path, keypoints: list[int] | None = None,
+                       limit: int | None = None) -> list[float | None]:
+    """Per frame of the split the mean keypoint error (mm) of ``est`` cropped at the true keypoint
+    centroid instead of detecting (refined and re-centred as any detection is: training's crops), None
+    for frames without the object: what the same network does on the same frames given the right centre."""
+    split = Split(Path(folder))
+    kp = list(range(len(est.skel.keypoints))) if keypoints is None else list(keypoints)
+    out: list[float | None] = []
+    for i in range(min(limit or len(split), len(split))):
+        s = split[i]
+        if "present" in s and not s["present"]:
+            out.append(None)
+            continue
+        truth = np.asarray(s["keypoints"], np.float64)
+        e = est.estimate(s["full"], frame_intrinsics(split, s), at=truth.mean(0))
+        out.append(float(np.linalg.norm(e.keypoints[kp] - truth[kp], axis=-1).mean()))
+    return out
+
+
+def at_true_centre(records: list[dict[str, Any]], errors: list[float | None], min_confidence: float = 0.0) -> dict[str, Any]:
+    """:func:`true_centre_errors` beside a pass's per-frame ``records``: their mean over the frames the
+    pass reported (so detection's own cost is the pass's mean over found against this) and over every
+    frame with the object."""
+    if len(errors) != len(records):
+        raise ValueError(f"at_true_centre: {len(records)} records but {len(errors)} errors")
+    found = [e for r, e in zip(records, errors, strict=True) if r["present"] and r["found"] and r["confidence"] >= min_confidence]
+    every = [e for r, e in zip(records, errors, strict=True) if r["present"]]
+    return {"true_centre_mm_found": float(np.mean(found)) if found else None,
+            "true_centre_mm": float(np.mean(every)) if every else None}
+
+
 Detector = Callable[[np.ndarray, Intrinsics, np.ndarray | None], Detection]  # (frame mm, intrinsics, background) -> Detection
 Refiner = Callable[[np.ndarray, Intrinsics, np.ndarray], np.ndarray]  # (frame mm, intrinsics, centre) -> centre
 

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from bench.fullframe import _camera_cell, _status_cell
 from infer.estimator import Estimate
-from infer.fullframe_eval import _record, summarise
+from infer.fullframe_eval import _record, at_true_centre, summarise, true_centre_errors
 from synth.arenas import KINDS
 from synth.camera import Intrinsics
 
@@ -69,3 +72,35 @@ def test_the_arena_table_lists_each_kind_of_a_split() -> None:
     res = {"mouse": {"seq": {"full_frames": {"verified": {"none": {"by_arena": by}}}}}}
     assert arena_table(res)[2] == "| mouse | test_full | home_cage 7/9 (1/2), open_square 10/10 |"
     assert len(arena_table({"fish": {"seq": {}}})) == 2  # figures measured before arenas were recorded: no rows
+
+
+def test_the_true_centre_figures_pair_each_frame_with_the_frames_the_pass_reported() -> None:
+    recs = [_rec("ok", True), _rec("ok", False), _rec("touching", True), _rec("ok", True, conf=0.2), _rec("absent", True, present=False)]
+    got = at_true_centre(recs, [2.0, 8.0, 4.0, 16.0, None], min_confidence=0.5)
+    assert got == {"true_centre_mm_found": 3.0, "true_centre_mm": 7.5}  # found: frames 0 and 2; with the object: 0-3
+    with pytest.raises(ValueError, match="5 records but 4 errors"):
+        at_true_centre(recs, [2.0, 8.0, 4.0, 16.0])
+
+
+class _Offset:
+    """An estimator that knows each frame's truth and puts every keypoint 3, 4, 0 mm off it, moved by as much
+    as the centre it is told to crop at is off the true keypoint centroid: 5 mm exactly when told that centroid."""
+
+    def __init__(self, split):
+        self.truth = {split[i]["full"].tobytes(): np.asarray(split[i]["keypoints"], np.float64) for i in range(len(split))}
+        self.skel = SimpleNamespace(keypoints=list(range(len(next(iter(self.truth.values()))))))
+
+    def estimate(self, depth, k, background=None, at=None):
+        t = self.truth[depth.tobytes()]
+        return Estimate(t + np.array([3.0, 4.0, 0.0]) + (np.asarray(at) - t.mean(0)))
+
+
+def test_true_centre_errors_crop_each_frame_with_the_object_at_its_keypoint_centroid(tiny_data: Path) -> None:
+    from synth.shards import Split
+
+    folder = tiny_data / "mouse" / "test_full"
+    split = Split(folder)
+    errs = true_centre_errors(_Offset(split), folder)
+    present = ["present" not in split[i] or bool(split[i]["present"]) for i in range(len(split))]
+    assert len(errs) == len(split) and any(present)
+    assert all((e == pytest.approx(5.0)) if p else e is None for e, p in zip(errs, present, strict=True))
