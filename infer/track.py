@@ -99,6 +99,10 @@ class TrackSettings:
     background_frames: int = 32
     background_quantile: float = 0.8  # the farther surface where the object was away for over a fifth of the frames
     refine_stride: int = 2  # every this-th pixel of the cube's window makes the centre of mass
+    # re-centring passes per estimate, by the run's rule (infer.recentring), not its number: a tracked crop starts at the
+    # last frame's estimate, near already. The mouse's 3 (its single-frame choice): recording 3.24 -> 3.20 mm, sequences
+    # 3.84 -> 3.29, at half the speed (infer track 210 -> 103 FPS); the fish's 2: recording 1.09 -> 1.08, sequences 1.27 -> 1.39
+    recentre: int = 1
     background: bool = True  # False: the estimator's detection on every frame (an object that never moves)
     twists: bool = True  # also store para's twists (one more pass of its trunk)
     threads: int = 1  # torch intra-op threads: batches are small, and OpenMP spin-waits on a busy machine
@@ -586,14 +590,14 @@ class Tracker:
         """Crop, network and re-centring passes for frames ``idx`` (m,) from centres (m, 3);
         ``vouch_all``: the verifier checks every estimate, not only those the foreground says little of."""
         centers, rule = guesses, self.est.recentring
-        for p in range(1 + self.est.recentre):
+        for p in range(1 + self.s.recentre):
             with self.timer("crop"):  # the first crop as training's; re-centring by the run's rule (infer.recentring)
                 centers = np.stack([self.refine(frames[i], c) if p == 0 else rule.around(c, partial(self.refine, frames[i]))
                                     for i, c in zip(idx, centers, strict=True)])
                 images = np.stack([self.crop(frames[i], c) for i, c in zip(idx, centers, strict=True)])
             with self.timer("network"):
                 kps = self.network(images, centers)
-            if p < self.est.recentre:
+            if p < self.s.recentre:
                 centers = kps.mean(1)
         with self.timer("confidence"):
             conf = self.confidence(frames, idx, kps, centers)

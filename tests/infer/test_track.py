@@ -451,3 +451,24 @@ def test_a_study_refuses_two_recordings_with_one_session_name(run: Path, tmp_pat
     with pytest.raises(ValueError, match="s2/depth: its session name 'depth' is also .*s1/depth"):
         track_study([tmp_path / "s1" / "depth", tmp_path / "s2" / "depth"], run, tmp_path / "out", progress=False)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("passes", [1, 3])
+def test_the_tracker_re_centres_as_often_as_its_settings_say_whatever_the_estimator_s_passes(seq, run: Path, passes: int) -> None:
+    from infer.track import Tracker
+
+    rec, _ = seq
+    est = PoseEstimator.load(run, recentre=2)  # single frames' passes: not the tracker's
+    tr = Tracker(est, rec.intrinsics, rec.frames[ABSENT[0]].astype(np.float32), TrackSettings(chunk=8, recentre=passes))  # the empty view
+    calls = {"network": 0, "estimate": 0}
+    network, estimate = tr.network, tr._estimate
+
+    def counted(name, fn):
+        def call(*a, **kw):
+            calls[name] += 1
+            return fn(*a, **kw)
+        return call
+
+    tr.network, tr._estimate = counted("network", network), counted("estimate", estimate)
+    tr.track_chunk(rec.frames[:8])
+    assert calls["estimate"] > 0 and calls["network"] == calls["estimate"] * (1 + passes), calls
