@@ -515,7 +515,7 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "only when it vouches for none does the geometric blob join them, and it picks one; when it vouches for none of them, "
              "its likeliest is cropped again around the pose network's estimate there and judged once more, or it says absent "
              "(`PoseEstimator.rescued`). On single frames a seq run's first pass (and the rescue's estimate) is its para "
-             "alone; the tracker runs the whole network. "
+             "alone; the tracker runs the whole network, and re-centres once whatever the run's passes (`TrackSettings.recentre`). "
              f"{recentring_sentence(all_res)}The networks run through ONNX Runtime (`infer.runtime`). {VERIFIER_RUNS} "
              "Errors over the report's keypoint set (NYU-14 for the hand). A mean over found frames always stands beside the found "
              "rate, and *found by status* splits the frames with the object into those wholly in view, touching (a wall; the hand: "
