@@ -3,6 +3,7 @@ a kill, two formats, bad inputs, and the command line's four outputs."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -472,3 +473,14 @@ def test_the_tracker_re_centres_as_often_as_its_settings_say_whatever_the_estima
     tr.network, tr._estimate = counted("network", network), counted("estimate", estimate)
     tr.track_chunk(rec.frames[:8])
     assert calls["estimate"] > 0 and calls["network"] == calls["estimate"] * (1 + passes), calls
+
+
+def test_the_command_line_sets_the_tracker_s_passes_and_the_session_records_them(seq, run: Path, tmp_path: Path) -> None:
+    _, folder = seq
+    for passes in ("1", "3"):
+        extra = [] if passes == "1" else ["--recentre", passes]  # 1: the default
+        assert main(["track", str(folder / "recording.npy"), "--run", str(run), "--intrinsics", "285.15,285.15,160,120",
+                     "--out", str(tmp_path / passes), "--video-frames", "0", *extra]) == 0
+        assert json.loads(read_session(tmp_path / passes / "recording.h5")[1]["settings"])["recentre"] == int(passes)
+    with pytest.raises(SystemExit):
+        main(["track", str(folder / "recording.npy"), "--run", str(run), "--recentre", "4"])
