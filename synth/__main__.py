@@ -1,7 +1,7 @@
 """Labelled synthetic depth data from URDF skeletons.
 
   python -m synth --object mouse --split train --n 1000 --out data/mouse/train [--workers 2] [key=value ...]
-  python -m synth all --object mouse [--size small]       every split (and sequences) of one object into data/<object>/
+  python -m synth all --object mouse [--size small] [--train-set key=value]  every split (and sequences) into data/<object>/
   python -m synth preview DIR [--n 16] [--out PNG] [--full]  PNG grid with the projected skeleton (--full: the frames)
   python -m synth verify DIR                               check every shard against the manifest
   python -m synth render URDF [--n 16]                     any URDF: a small data set and a preview grid
@@ -88,21 +88,32 @@ def cmd_generate(argv: Sequence[str]) -> int:
     return 0
 
 
+def plan_all(urdf: str, size: str, train_set: Sequence[str] = ()) -> list[tuple[str, int, list[str]]]:
+    """(split, samples, its own settings) of ``synth all``: train, val, test, test_full and sequences, each with
+    its shard size (from the sample count alone: the same bytes for any --workers); ``train_set`` only for train
+    (for example frames.partial=0.1: bodies partly out of view to learn from, while the crop test split stays as it is)."""
+    train, val, test = SIZES[size].get(urdf, CUSTOM[size])
+    count, frames = SEQUENCES[size]
+    out = []
+    for split, n, extra in (("train", train, list(train_set)), ("val", val, []), ("test", test, []),
+                            ("test_full", FULL_FRAMES[size], ["full_frame=true", *FULL_MIX]),
+                            ("sequences", count * frames, [f"sequence.frames={frames}", f"shard_size={frames}"])):
+        shard = -(-n // FULL_SHARDS) if split == "test_full" else min(1000, max(50, -(-n // 8)))
+        out.append((split, n, [f"shard_size={shard}", *extra]))
+    return out
+
+
 def cmd_all(argv: Sequence[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m synth all", description="Render train, val, test and test_full.")
     ap.add_argument("--object", required=True, help="mouse, fish, hand or a path to a URDF (data/<robot name>/)")
     ap.add_argument("--size", default="full", choices=sorted(SIZES))
     ap.add_argument("--root", type=Path, default=Path("data"))
+    ap.add_argument("--train-set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a generator setting for the train split alone, e.g. frames.partial=0.1 (repeatable)")
     _common(ap)
     args = ap.parse_intermixed_args(argv)
     name = skeletons.load(args.object, package_dirs=tuple(args.package_dir), allow_outside=args.allow_outside).name
-    train, val, test = SIZES[args.size].get(args.object, CUSTOM[args.size])
-    count, frames = SEQUENCES[args.size]
-    for split, n, extra in (("train", train, []), ("val", val, []), ("test", test, []),
-                            ("test_full", FULL_FRAMES[args.size], ["full_frame=true", *FULL_MIX]),
-                            ("sequences", count * frames, [f"sequence.frames={frames}", f"shard_size={frames}"])):
-        size = -(-n // FULL_SHARDS) if split == "test_full" else min(1000, max(50, -(-n // 8)))
-        extra = [f"shard_size={size}", *extra]  # from n alone: same bytes for any --workers
+    for split, n, extra in plan_all(args.object, args.size, args.train_set):
         out = args.root / name / split
         job = _job(args.object, split, n, out, args, extra)
         if split == "sequences" and job.settings.background.kind != "arena":

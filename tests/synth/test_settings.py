@@ -59,3 +59,18 @@ def test_cli_refuses_before_rendering(tmp_path: Path, capsys, argv: list[str], m
         code = e.code
     err = capsys.readouterr().err
     assert code != 0 and message in err and not out.exists()
+
+
+def test_synth_all_sets_a_train_only_setting_on_train_alone() -> None:
+    """``synth all --train-set frames.partial=0.1``: train learns from bodies partly out of view, while val and the
+    crop test split keep none, and test_full keeps its own mix; every split keeps its shard size."""
+    from synth.__main__ import FULL_MIX, plan_all
+
+    skel = skeletons.load("mouse")
+    plain, partial = plan_all("mouse", "small"), plan_all("mouse", "small", ["frames.partial=0.1"])
+    assert [(s, n) for s, n, _ in plain] == [(s, n) for s, n, _ in partial]
+    for (split, _, a), (_, _, b) in zip(plain, partial, strict=True):
+        got = settings_for(skel, b).frames.partial
+        assert got == (0.1 if split in ("train", "test_full") else 0.0), (split, got)
+        assert b == (a + ["frames.partial=0.1"] if split == "train" else a) and a[0].startswith("shard_size=")
+    assert "frames.partial=0.1" in FULL_MIX  # test_full's own share
