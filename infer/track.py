@@ -9,7 +9,7 @@ Per chunk of N frames (all steps batched or vectorised over the chunk):
    there is no background;
 3. crop at the blob's refined centre of mass (training's centring: floor-band or depth-gated points
    in the cube), with the floor plane fitted on the frame as training's crops are (once per image cell);
-4. one network pass for the chunk, then ``recentre`` passes cropping around each estimate's
+4. one network pass for the chunk, then ``TrackSettings.recentre`` passes (one by default) cropping around each estimate's
    keypoint centroid (as :meth:`PoseEstimator.estimate_batch`);
 5. confidence: the fraction of keypoints that project onto foreground at their own depth; with a
    verifier (:mod:`infer.verify`), its probability that the cube holds the object where that is
