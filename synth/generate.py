@@ -76,13 +76,22 @@ def header(job: Job, skel: skeletons.Skeleton) -> dict[str, Any]:
             "settings": dataclasses.asdict(job.settings)}
 
 
+def _as_today(stored: dict[str, Any]) -> dict[str, Any]:
+    """A manifest's settings as today's code reads them: a key written before it existed takes its default,
+    which is what the code of the day did (frames.background=false: no empty views). Unreadable: as stored."""
+    try:
+        return dataclasses.asdict(settings_from_dict(stored, "manifest"))
+    except ValueError:
+        return stored
+
+
 def generate(job: Job, workers: int = 1, shards: tuple[int, int] | None = None, progress: bool = True,
              on_shard: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """Render the shards of ``shards`` (default all) that are not complete yet; returns the manifest.
     ``on_shard`` is called with each new shard's record as it completes."""
     skel = skeletons.load(job.urdf, package_dirs=job.package_dirs, allow_outside=job.allow_outside)
     counts = plan(job.n, job.settings.shard_size)
-    write_manifest(job.out, header(job, skel), counts)
+    write_manifest(job.out, header(job, skel), counts, {"settings": _as_today})
     lo, hi = shards if shards is not None else (0, len(counts))
     if not (0 <= lo <= hi <= len(counts)):
         raise ValueError(f"--shards {lo}:{hi}: the split has shards 0:{len(counts)}")

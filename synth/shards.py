@@ -10,7 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -84,8 +84,10 @@ def _differences(old: Any, new: Any, where: str) -> list[str]:
     return [] if old == new else [f"{where}: {old!r} stored vs {new!r} now"]
 
 
-def write_manifest(folder: Path, header: dict[str, Any], counts: list[int]) -> dict[str, Any]:
-    """Create the manifest, or check that an existing one was made with the same settings."""
+def write_manifest(folder: Path, header: dict[str, Any], counts: list[int],
+                   complete: dict[str, Callable[[Any], Any]] | None = None) -> dict[str, Any]:
+    """Create the manifest, or check that an existing one was made with the same settings; ``complete``: per
+    header key, what a stored value means today (settings written before a key existed: that key's default)."""
     path = folder / MANIFEST
     manifest = {"format": FORMAT, **header, "num_samples": sum(counts),
                 "shards": [{"name": shard_name(k), "count": c, "sha256": None} for k, c in enumerate(counts)]}
@@ -93,7 +95,10 @@ def write_manifest(folder: Path, header: dict[str, Any], counts: list[int]) -> d
     if path.is_file():
         old = json.loads(path.read_text())
         for key in ("format", *header, "num_samples"):
-            diff = _differences(old.get(key), manifest.get(key), key)
+            stored = old.get(key)
+            if complete and key in complete and stored is not None:
+                stored = json.loads(json.dumps(complete[key](stored)))
+            diff = _differences(stored, manifest.get(key), key)
             if diff:
                 raise DataError(f"{path}: made with other settings ({'; '.join(diff[:3])}); "
                                 "use another --out or remove the folder")

@@ -94,6 +94,25 @@ def test_manifest_guards_settings_and_skeleton(reference: Path, tmp_path: Path) 
     assert len(Split(reference, skeleton_sha256=skeletons.load("mouse").sha256())) == 60
 
 
+def test_a_manifest_from_before_a_setting_existed_reads_as_its_default(reference: Path, tmp_path: Path) -> None:
+    """A split rendered before ``frames.background`` existed resumes under today's code (the key's default is what the
+    code of the day did) instead of being refused; asked for the new behaviour, it is refused, naming the key."""
+    import json
+    import shutil
+
+    old = tmp_path / "train"
+    shutil.copytree(reference, old)
+    manifest = json.loads((old / "manifest.json").read_text())
+    del manifest["settings"]["frames"]["background"]
+    (old / "manifest.json").write_text(json.dumps(manifest))
+    before = {p.name: p.stat().st_mtime_ns for p in old.glob("shard-*.h5")}
+    generate(_job(old), workers=1, progress=False)
+    assert {p.name: p.stat().st_mtime_ns for p in old.glob("shard-*.h5")} == before  # resumed: nothing rendered again
+    assert _bytes(old) == _bytes(reference)
+    with pytest.raises(DataError, match=r"settings\.frames\.background: False stored vs True now"):
+        generate(_job(old, extra=("frames.background=true",)), workers=1, progress=False)
+
+
 def test_reader_random_access_matches_samples(reference: Path) -> None:
     split = Split(reference)
     idx = np.random.default_rng(0).permutation(len(split))[:25]
