@@ -101,7 +101,8 @@ class TrackSettings:
     refine_stride: int = 2  # every this-th pixel of the cube's window makes the centre of mass
     # re-centring passes per estimate, by the run's rule (infer.recentring), not its number: a tracked crop starts at the
     # last frame's estimate, near already. The mouse's 3 (its single-frame choice): recording 3.24 -> 3.20 mm, sequences
-    # 3.84 -> 3.29, at half the speed (infer track 210 -> 103 FPS); the fish's 2: recording 1.09 -> 1.08, sequences 1.27 -> 1.39
+    # 3.84 -> 3.29, at about 0.65x the speed (infer track, two bench runs: recording 212 -> 138 FPS, repeated sequence
+    # 161 -> 103); the fish's 2: recording 1.09 -> 1.08, sequences 1.27 -> 1.39
     recentre: int = 1
     background: bool = True  # False: the estimator's detection on every frame (an object that never moves)
     twists: bool = True  # also store para's twists (one more pass of its trunk)
