@@ -33,6 +33,10 @@ MOUSE_TRAIN_KINDS = ("open_square", "open_round", "home_cage", "operant")  # maz
 BEGIN, END = "<!-- fullframe:begin -->", "<!-- fullframe:end -->"
 # the roll-in ablation belongs to the paper table, not here; one seq sweep, as RESULTS.md's tracking speeds were measured
 FAST = ["seq.ablation=false", "seq.sweeps=1"]
+# the pose networks' training crops hold a body partly out of view one time in ten, as detect_train and test_full do: the
+# mouse's para so trained (same 4000 crops, seed 0, 6000 steps), at the true centre of test_full: every frame 11.46 -> 10.77 mm,
+# partly out of view 43.63 -> 36.48, in view 7.35 -> 7.32; the crop test split (no partial views) 8.90 -> 9.19
+TRAIN_SET = ["--train-set", "frames.partial=0.1"]
 # full frames for the learned detector and its verifier: frames (train, val) and the synth seed
 DETECT_FRAMES = {"mouse": (2000, 300, 11), "fish": (1500, 200, 21), "hand": (1500, 200, 21)}
 # The test_full figures in these comments are the earlier test_full's: 100 frames in 2 shards, so 2 cameras (86-90 with
@@ -58,11 +62,8 @@ VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
 DETECTOR_ARGS = {"fish": ["depth_head=true"], "mouse": ["members=2"]}
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
 VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures on a new machine "
-                 "(each step's commit is in `results/fullframe/steps.json`: the mouse's steps in one `--no-measure` invocation, "
-                 "the fish's and the hand's in another, beside the mouse's for its last minutes, then every measurement in one "
-                 "`--measure-only` alone; the mouse's para trained beside the fish's first, stopped, para: 1081 s against "
-                 "184-217 s alone). test_full and the held-out mazes were rendered again at `99e01f9` with each frame's empty view "
-                 "(`frames.background=true`): their frames are the same bytes as before, checked frame by frame.")
+                 "(each step's commit is in `results/fullframe/steps.json`: every object's steps in one `--no-measure` invocation, "
+                 "then every measurement in one `--measure-only` alone).")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
@@ -78,7 +79,7 @@ def plan(obj: str, size: str, data: Path, runs: Path, workers: int, seq_steps: i
     """The user's commands: synth (mouse: mazes held out, plus a maze-only test split), train para, seq."""
     kinds = [f"arena.kinds=[{','.join(MOUSE_TRAIN_KINDS)}]"] if obj == "mouse" else []
     steps = [Step(f"{obj}: synth", ["-m", "synth", "all", "--object", obj, "--size", size, "--root", str(data),
-                                    "--workers", str(workers), "--quiet", *kinds])]
+                                    "--workers", str(workers), "--quiet", *TRAIN_SET, *kinds])]
     if obj == "mouse":
         steps.append(Step("mouse: synth held-out mazes", ["-m", "synth", "--object", "mouse", "--split", "test_full_mazes",
                                                           "--n", str(MAZE_FRAMES), "--out", str(data / "mouse" / "test_full_mazes"),
@@ -507,7 +508,8 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "is 400 frames in 16 shards, each shard one camera in turn: the mouse's and the hand's four (the sidecar's, Kinect v2, "
              "RealSense 848x480 and 1280x720) 100 frames each, the fish's one; the sequences one camera each; no body "
              "through a wall: a draw whose trunk crosses one is drawn again; the mouse trained without mazes), para and seq of the "
-             "fast preset without the roll-in ablation (para 6000 steps, seq 1000 per stage). "
+             "fast preset without the roll-in ablation (para 6000 steps, seq 1000 per stage), trained on crops 10% partly out of "
+             "view (`--train-set frames.partial=0.1`: the crop test split has none). "
              "Detection: *geometric* is `infer.detect` alone; *proposals + verifier* "
              "is `infer.verify`: the learned centre detector (`train.detector`, 6000 steps on the `detect_train` full frames, 20% "
              "without the object) proposes its 5 strongest peaks, judged strongest first by the verifier (`train.verifier`, "
