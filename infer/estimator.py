@@ -10,7 +10,7 @@ and a confidence (the verifier's probability, else :mod:`infer.confidence`).
 from __future__ import annotations
 
 import weakref
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -168,6 +168,21 @@ def training_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
     return n[best], float(d[best])
 
 
+def remembered() -> tuple[Callable[[np.ndarray], Plane], list[Plane]]:
+    """:func:`training_plane` and the list of the planes it fitted: a crop takes the floor of the
+    refinement's last step (a few mm from the crop's centre) instead of fitting its own. On the
+    mouse's test_full (seq, 3 passes, 400 frames, one process, 3 rounds alternated), the re-centring
+    passes and the first crop so: the same 314 frames found, mean over found 9.86 -> 9.69 mm, 0.94x
+    the time per frame (11.95 -> 11.24 ms, the rounds' median). Tried and not kept: the floor fitted
+    once, at a pass's start, for every step and the crop: 0.88x the time, but 9.86 -> 10.75 mm."""
+    fitted: list[Plane] = []
+
+    def fit(points: np.ndarray) -> Plane:
+        fitted.append(training_plane(points))
+        return fitted[-1]
+    return fit, fitted
+
+
 class ParaPass(nn.Module):
     """A seq network's para estimate alone, on seq's crop: where the re-centring pass crops. Its
     keypoints' centroid is what that pass needs, and it costs a fraction of the stages."""
@@ -314,10 +329,12 @@ class PoseEstimator:
         g, plane = self.background_model(background, k, d.shape)
         return detect(d, k, self.target, g, plane)
 
-    def refine(self, d: np.ndarray, k: Intrinsics, guess: np.ndarray, iters: int = 1) -> np.ndarray | None:
+    def refine(self, d: np.ndarray, k: Intrinsics, guess: np.ndarray, iters: int = 1,
+               fit=training_plane) -> np.ndarray | None:
         """The centre of the object's points in the cube at ``guess`` (3,) mm, as training's crops
-        are centred; None when the cube holds no object points."""
-        return refine_center(d, k, guess, self.cube_mm, self.cfg.gate_mm, self.floor, iters, fit=training_plane)
+        are centred; None when the cube holds no object points (``fit``: the floor's, see
+        :func:`train.preprocess.floor_plane`)."""
+        return refine_center(d, k, guess, self.cube_mm, self.cfg.gate_mm, self.floor, iters, fit=fit)
 
     def refined(self, d: np.ndarray, k: Intrinsics, props: list[Proposal]) -> list[tuple[np.ndarray, Proposal]]:
         """Proposals refined (:meth:`refine`), near-duplicates left out. One whose cube has no points in
@@ -345,8 +362,10 @@ class PoseEstimator:
                 iters: int = 2) -> tuple[np.ndarray, np.ndarray]:
         """(network input, centre) of the cube at ``guess`` (3,) mm refined as training's crops are
         (the same pixels); ``plane`` and fewer ``iters``: a faster first pass, the floor fitted once."""
-        c = self.centred(d, k, guess, iters)
-        return self.crop(d, k, c, plane), c
+        fit, fitted = remembered()
+        refined = self.refine(d, k, guess, iters, fit)
+        c = np.asarray(guess, np.float64) if refined is None else refined
+        return self.crop(d, k, c, plane if plane is not None else (fitted[-1] if fitted else None)), c
 
     def prepare(self, depth: np.ndarray, intrinsics, background: np.ndarray | None = None,
                 at: np.ndarray | None = None,
@@ -371,8 +390,9 @@ class PoseEstimator:
         """(network input, centre) of a re-centring pass around an estimate's keypoints (T, 3) mm, by
         the run's :class:`infer.recentring.Recentring` (or ``rule``)."""
         rule = rule or self.recentring
-        centre = rule.around(keypoints.mean(0).astype(np.float64), lambda c, n: self.refine(d, k, c, n))
-        return self.crop(d, k, centre), centre
+        fit, fitted = remembered()
+        centre = rule.around(keypoints.mean(0).astype(np.float64), lambda c, n: self.refine(d, k, c, n, fit))
+        return self.crop(d, k, centre, fitted[-1] if fitted else None), centre
 
     def crop_around(self, depth: np.ndarray, intrinsics, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(network input, centre) of the cube around an estimate's keypoint centroid, refined as

@@ -236,6 +236,31 @@ def test_recrop_by_training_s_rule_is_the_training_centred_crop(runs: Path, tiny
         np.testing.assert_array_equal(img, want_img)
 
 
+def test_a_crop_takes_the_floor_of_its_refinement_s_last_step(runs: Path, tiny_data: Path) -> None:
+    """crop_at's centre is training's two refinement steps, and its image is training's crop there with
+    the floor that :func:`train.preprocess.floor_plane` fits around the second step's start (the oracle:
+    the preprocessing functions themselves), not one fitted again at the crop's centre."""
+    from infer.estimator import training_plane
+    from train.preprocess import floor_plane, object_crop, refine_center
+
+    est = PoseEstimator.load(runs / "mouse" / "para-tiny")
+    split = Split(tiny_data / "mouse" / "test_full")
+    other = 0  # pixels where a floor fitted again at the crop's centre differs: the test tells the two apart
+    for i in range(len(split)):
+        s, k = split[i], _camera(split, i)
+        d = s["full"].astype(np.float32)
+        c0 = s["keypoints"].astype(np.float64).mean(0) + np.array([40.0, 0.0, 0.0])  # a guess 40 mm off
+        c1 = refine_center(d, k, c0, est.cube_mm, est.cfg.gate_mm, est.floor, 1, fit=training_plane)
+        c2 = refine_center(d, k, c0, est.cube_mm, est.cfg.gate_mm, est.floor, 2, fit=training_plane)
+        plane = floor_plane(d, k, c1, est.cube_mm, fit=training_plane)
+        want = object_crop(d, k, c2, est.cube_mm, est.cfg.model_px, est.floor, plane=plane)
+        img, c = est.crop_at(d, k, c0)
+        np.testing.assert_allclose(c, c2, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(img, want)
+        other += int((object_crop(d, k, c2, est.cube_mm, est.cfg.model_px, est.floor, fit=training_plane) != want).sum())
+    assert other > 0  # 63 pixels over the 6 frames when written
+
+
 def test_the_chosen_re_centring_is_the_one_whose_whole_pipeline_error_is_lowest(runs: Path, tiny_data: Path, tmp_path: Path) -> None:
     """calibrate's per-rule means are the estimator's own full-frame errors with that rule set (the
     oracle: PoseEstimator.estimate on each frame), the lowest is chosen, and a reload uses it."""
