@@ -20,7 +20,6 @@ import cv2
 import numpy as np
 import torch
 from torch import nn
-from torch.nn import functional as F
 
 from infer.detect import DEPTH_RANGE_MM, Detection, Target, floor_margin
 from infer.runtime import Compiled, onnx_cache
@@ -58,6 +57,14 @@ def centre_from_peak(depth_mm: np.ndarray, k: Intrinsics, uv: np.ndarray, radius
     d = float(np.percentile(z, NEAR_QUANTILE))
     ray = np.array([(float(uv[0]) - k.cx) / k.fx, (float(uv[1]) - k.cy) / k.fy, 1.0])
     return ray * d + inward_mm * ray / np.linalg.norm(ray)
+
+
+def local_peaks(logits: np.ndarray, r: int, min_score: float) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """(the heatmap (H', W') in [0, 1] of ``logits``, the (rows, cols) of its local maxima within ``r``
+    cells (ties included) that reach ``min_score``), in row-major order."""
+    heat = (1.0 / (1.0 + np.exp(-np.clip(logits, -80.0, 80.0)))).astype(np.float32)
+    biggest = cv2.dilate(heat, np.ones((2 * r + 1, 2 * r + 1), np.uint8))  # the border does not count, as -inf padding
+    return heat, np.nonzero((heat == biggest) & (heat >= min_score))
 
 
 @dataclass
@@ -138,18 +145,16 @@ class CentreDetector:
         if isinstance(got, str):
             return
         out, gm, med = got
-        heat = torch.sigmoid(out[0, : -(-gm.h // OUT_STRIDE), : -(-gm.w // OUT_STRIDE)])
-        r = PEAK_CELLS
-        is_peak = (heat == F.max_pool2d(heat[None, None], 2 * r + 1, 1, r)[0, 0]) & (heat >= min_score)
-        cells = torch.nonzero(is_peak)
-        scores = heat[is_peak]
-        for o in torch.argsort(scores, descending=True)[:top].tolist():
-            i, j = cells[o].tolist()
-            dx, dy = (float(v) for v in out[1:3, i, j].clamp(-0.5, 0.5))
+        o = out.numpy()  # numpy from here: the mouse's test_full, seq, one process: the same estimates, 0.97x the time per frame
+        heat, (rows, cols) = local_peaks(o[0, : -(-gm.h // OUT_STRIDE), : -(-gm.w // OUT_STRIDE)], PEAK_CELLS, min_score)
+        scores = heat[rows, cols]
+        for n in np.argsort(-scores, kind="stable")[:top]:
+            i, j = int(rows[n]), int(cols[n])
+            dx, dy = (float(v) for v in np.clip(o[1:3, i, j], -0.5, 0.5))
             uv = gm.to_frame((np.array([j + dx, i + dy]) + 0.5) * OUT_STRIDE - 0.5)
             c = self._centre(depth_mm, k, gm, depth_at(out, i, j, med, self.cfg), uv)
             if c is not None:
-                yield float(scores[o]), c
+                yield float(scores[n]), c
 
     def _centre(self, depth_mm: np.ndarray, k: Intrinsics, gm: GridMap, z: float | None, uv: np.ndarray) -> np.ndarray | None:
         """The 3D centre (3,) mm of a peak at frame pixel ``uv``: at depth ``z`` mm where the network

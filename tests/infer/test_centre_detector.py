@@ -17,6 +17,7 @@ from infer.estimator import DETECTOR_RUN, find_detector
 from infer.reach import Reach
 from synth.camera import Intrinsics, project
 from train.detector import (
+    OUT_STRIDE,
     CentreNet,
     DetectorConfig,
     GridMap,
@@ -143,6 +144,33 @@ def test_briefly_trained_detector_finds_unseen_bodies_and_rejects_empty_scenes(t
     close = sum(e < 30.0 for e in errs)  # mm; a grid cell is ~15 mm here
     assert false == 0 and close >= 3 / 4 * (len(errs) + missed), (false, missed, errs)  # 300 steps on 96 scenes
     assert np.median(errs) < 10.0, errs
+
+
+def test_peaks_are_torch_s_max_pooled_local_maxima(trained) -> None:
+    """each_peak's cells and scores are the local maxima that torch's max-pooling finds in the sigmoid
+    heatmap (the oracle, as the detector computed them before), strongest first; one peak is the
+    global maximum that decode reports."""
+    from torch.nn import functional as F
+
+    from infer.centre_detector import PEAK_CELLS, local_peaks
+
+    det, cfg = trained
+    _, frames, _ = grids(np.random.default_rng(3), 6, cfg)
+    r, tested = PEAK_CELLS, 0
+    for d in frames:
+        out, gm, _ = det.heatmap(d, SMALL)
+        logits = out[0, : -(-gm.h // OUT_STRIDE), : -(-gm.w // OUT_STRIDE)]
+        heat = torch.sigmoid(logits)
+        want = (heat == F.max_pool2d(heat[None, None], 2 * r + 1, 1, r)[0, 0]) & (heat >= 0.02)
+        got_heat, (rows, cols) = local_peaks(logits.numpy(), r, 0.02)
+        np.testing.assert_allclose(got_heat, heat.numpy(), rtol=0, atol=1e-6)
+        assert [tuple(c) for c in torch.nonzero(want).tolist()] == list(zip(rows.tolist(), cols.tolist(), strict=True))
+        scores = [s for s, _ in det.each_peak(d, SMALL, top=50, min_score=0.02)]
+        assert scores == sorted(scores, reverse=True) and len(scores) <= int(want.sum())
+        if scores:
+            assert scores[0] == pytest.approx(float(heat.max()), abs=1e-6)
+        tested += int(want.sum())
+    assert tested >= 6  # local maxima compared over the frames
 
 
 def test_background_hides_a_body_that_did_not_move(trained):
