@@ -63,7 +63,8 @@ DETECTOR_ARGS = {"fish": ["depth_head=true"], "mouse": ["members=2"]}
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
 VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures on a new machine "
                  "(each step's commit is in `results/fullframe/steps.json`: every object's steps in one `--no-measure` invocation, "
-                 "then every measurement in one `--measure-only` alone).")
+                 "the six re-centring choices made again with the estimator of the measurements, then every measurement in one "
+                 "`--measure-only` alone).")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
@@ -517,7 +518,7 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "only when it vouches for none does the geometric blob join them, and it picks one; when it vouches for none of them, "
              "its likeliest is cropped again around the pose network's estimate there and judged once more, or it says absent "
              "(`PoseEstimator.rescued`). On single frames a seq run's first pass (and the rescue's estimate) is its para "
-             "alone; the tracker runs the whole network, and re-centres once whatever the run's passes (`TrackSettings.recentre`). "
+             "alone; the tracker runs the whole network, with the run's passes (`TrackSettings.recentre`). "
              f"{recentring_sentence(all_res)}The networks run through ONNX Runtime (`infer.runtime`). {VERIFIER_RUNS} "
              "Errors over the report's keypoint set (NYU-14 for the hand). A mean over found frames always stands beside the found "
              "rate, and *found by status* splits the frames with the object into those wholly in view, touching (a wall; the hand: "

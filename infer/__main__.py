@@ -126,8 +126,8 @@ def _track_parser(sub) -> None:
     t.add_argument("--no-smooth", action="store_true", help="keypoints = the raw track (no Savitzky-Golay, no One-Euro)")
     t.add_argument("--resume", action="store_true", help="continue a killed run after its last complete chunk")
     t.add_argument("--chunk", type=int, default=128, help="frames per batch and per written chunk")
-    t.add_argument("--recentre", type=int, default=1, choices=range(0, 4), metavar="{0,1,2,3}",
-                   help="re-centring passes per tracked estimate (default 1; more: a little more accurate, slower)")
+    t.add_argument("--recentre", type=int, choices=range(0, 4), metavar="{0,1,2,3}",
+                   help="re-centring passes per tracked estimate (default: the run's, as infer recentre chose; fewer: faster)")
     t.add_argument("--video-frames", type=int, default=1800, help="frames in the overlay MP4 (0: none, -1: all)")
     t.add_argument("--no-background", action="store_true", help="detect on every frame (slow): for an object that stays put")
     t.add_argument("--nwb", action="store_true", help="also the session as NWB through ndx-pose (pip install -e .[nwb])")

@@ -9,7 +9,7 @@ Per chunk of N frames (all steps batched or vectorised over the chunk):
    there is no background;
 3. crop at the blob's refined centre of mass (training's centring: floor-band or depth-gated points
    in the cube), with the floor plane fitted on the frame as training's crops are (once per image cell);
-4. one network pass for the chunk, then ``TrackSettings.recentre`` passes (one by default) cropping around each estimate's
+4. one network pass for the chunk, then ``TrackSettings.recentre`` passes (the run's by default) cropping around each estimate's
    keypoint centroid (as :meth:`PoseEstimator.estimate_batch`);
 5. confidence: the fraction of keypoints that project onto foreground at their own depth; with a
    verifier (:mod:`infer.verify`), its probability that the cube holds the object where that is
@@ -30,7 +30,7 @@ import time
 from collections import defaultdict
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import partial
 from pathlib import Path
 
@@ -99,11 +99,12 @@ class TrackSettings:
     background_frames: int = 32
     background_quantile: float = 0.8  # the farther surface where the object was away for over a fifth of the frames
     refine_stride: int = 2  # every this-th pixel of the cube's window makes the centre of mass
-    # re-centring passes per estimate, by the run's rule (infer.recentring), not its number: a tracked crop starts at the
-    # last frame's estimate, near already. The mouse's 3 (its single-frame choice): recording 3.24 -> 3.20 mm, sequences
-    # 3.84 -> 3.29, at about 0.65x the speed (infer track, two bench runs: recording 212 -> 138 FPS, repeated sequence
-    # 161 -> 103); the fish's 2: recording 1.09 -> 1.08, sequences 1.27 -> 1.39
-    recentre: int = 1
+    # re-centring passes per estimate by the run's rule (infer.recentring); None: the run's number too (PoseEstimator.recentre).
+    # The bench's runs of 2026-12-24 (crops 10% partly out of view), tracked raw with 1 / 2 / 3 passes: the mouse's sequences
+    # 4.91 / 3.11 / 2.92 mm (its single frames 2.82), its recording 3.82 / 3.62 / 3.58 (3.53); the fish's sequences 1.51 / 1.20
+    # with 98.3 / 100% found, its recording 1.14 / 1.14. The runs before them gained less from 3 passes (the mouse's recording
+    # 3.24 -> 3.20, its sequences 3.84 -> 3.29; the fish's sequences 1.27 -> 1.39 with 2) at about 0.65x the speed
+    recentre: int | None = None
     background: bool = True  # False: the estimator's detection on every frame (an object that never moves)
     twists: bool = True  # also store para's twists (one more pass of its trunk)
     threads: int = 1  # torch intra-op threads: batches are small, and OpenMP spin-waits on a busy machine
@@ -127,7 +128,7 @@ class Tracker:
 
     def __init__(self, est: PoseEstimator, k: Intrinsics, background: np.ndarray | None, settings: TrackSettings = TrackSettings(),
                  noise: np.ndarray | None = None):
-        self.est, self.k, self.bg, self.s = est, k, background, settings
+        self.est, self.k, self.bg, self.s = est, k, background, passes_of(settings, est)
         self.cube, self.floor = est.cube_mm, floor_of(est.cfg)
         self.gate = est.cfg.gate_mm if est.cfg.gate_mm > 0 else self.cube / 2
         self.center = np.full(3, np.nan)
@@ -726,6 +727,11 @@ class Tracker:
         return np.array(keep, int)
 
 
+def passes_of(settings: TrackSettings, est: PoseEstimator) -> TrackSettings:
+    """``settings`` with the re-centring passes as a number: the run's where they say None."""
+    return settings if settings.recentre is not None else replace(settings, recentre=est.recentre)
+
+
 def session_meta(rec: Recording, est: PoseEstimator, k: Intrinsics, settings: TrackSettings) -> SessionMeta:
     return SessionMeta(recording=str(rec.path), frames=len(rec), run=str(est.run), keypoint_names=list(est.skel.keypoints),
                        parents=[int(p) for p in est.skel.parents], intrinsics=k.as_array().tolist(), cube_mm=float(est.cube_mm),
@@ -741,6 +747,7 @@ def track(rec: Recording, est: PoseEstimator, k: Intrinsics, out: Path, name: st
 
     if (k.height, k.width) != tuple(rec.shape):
         raise ValueError(f"{rec.path}: frames are {rec.shape[1]}x{rec.shape[0]} but the intrinsics are for {k.width}x{k.height}")
+    settings = passes_of(settings, est)
     writer = SessionWriter(out, name, session_meta(rec, est, k, settings), resume)
     start = writer.next_frame()
     times = rec.timestamps if rec.timestamps is not None else np.arange(len(rec)) / fps

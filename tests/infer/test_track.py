@@ -454,12 +454,12 @@ def test_a_study_refuses_two_recordings_with_one_session_name(run: Path, tmp_pat
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.parametrize("passes", [1, 3])
-def test_the_tracker_re_centres_as_often_as_its_settings_say_whatever_the_estimator_s_passes(seq, run: Path, passes: int) -> None:
+@pytest.mark.parametrize("passes", [1, 3, None])
+def test_the_tracker_re_centres_as_often_as_its_settings_say_else_as_the_estimator(seq, run: Path, passes: int | None) -> None:
     from infer.track import Tracker
 
     rec, _ = seq
-    est = PoseEstimator.load(run, recentre=2)  # single frames' passes: not the tracker's
+    est = PoseEstimator.load(run, recentre=2)  # single frames' passes: the tracker's only when its settings say None
     tr = Tracker(est, rec.intrinsics, rec.frames[ABSENT[0]].astype(np.float32), TrackSettings(chunk=8, recentre=passes))  # the empty view
     calls = {"network": 0, "estimate": 0}
     network, estimate = tr.network, tr._estimate
@@ -472,14 +472,22 @@ def test_the_tracker_re_centres_as_often_as_its_settings_say_whatever_the_estima
 
     tr.network, tr._estimate = counted("network", network), counted("estimate", estimate)
     tr.track_chunk(rec.frames[:8])
-    assert calls["estimate"] > 0 and calls["network"] == calls["estimate"] * (1 + passes), calls
+    assert calls["estimate"] > 0 and calls["network"] == calls["estimate"] * (1 + (2 if passes is None else passes)), calls
 
 
 def test_the_command_line_sets_the_tracker_s_passes_and_the_session_records_them(seq, run: Path, tmp_path: Path) -> None:
+    """Without --recentre the run's passes (its recentre.json: 2 here), recorded as a number."""
+    import shutil
+
+    from infer.recentring import FILE, FORMAT
+
     _, folder = seq
-    for passes in ("1", "3"):
-        extra = [] if passes == "1" else ["--recentre", passes]  # 1: the default
-        assert main(["track", str(folder / "recording.npy"), "--run", str(run), "--intrinsics", "285.15,285.15,160,120",
+    mine = tmp_path / "run"
+    shutil.copytree(run, mine)
+    (mine / FILE).write_text(json.dumps({"format": FORMAT, "chosen": {"iters": 2, "pull": 1.0, "passes": 2}}))
+    for passes in ("2", "3"):
+        extra = [] if passes == "2" else ["--recentre", passes]  # 2: the run's
+        assert main(["track", str(folder / "recording.npy"), "--run", str(mine), "--intrinsics", "285.15,285.15,160,120",
                      "--out", str(tmp_path / passes), "--video-frames", "0", *extra]) == 0
         assert json.loads(read_session(tmp_path / passes / "recording.h5")[1]["settings"])["recentre"] == int(passes)
     with pytest.raises(SystemExit):
