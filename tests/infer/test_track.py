@@ -356,7 +356,7 @@ def test_a_front_view_chain_follows_the_hand_not_the_forearm_behind_it() -> None
 
     k = Intrinsics(500.0, 500.0, 160.0, 120.0, 320, 240)
     cfg = SimpleNamespace(gate_mm=0.0, floor_band=None, model_px=64)
-    est = SimpleNamespace(cube_mm=150.0, cfg=cfg, model=None, verifier=None)
+    est = SimpleNamespace(cube_mm=150.0, cfg=cfg, model=None, verifier=None, recentre=1)
     v, u = np.mgrid[0:240, 0:320]
     frames, centres = [], []
     for t in range(20):
