@@ -38,7 +38,10 @@ FAST = ["seq.ablation=false", "seq.sweeps=1"]
 # partly out of view 43.63 -> 36.48, in view 7.35 -> 7.32; the crop test split (no partial views) 8.90 -> 9.19
 TRAIN_SET = ["--train-set", "frames.partial=0.1"]
 # full frames for the learned detector and its verifier: frames (train, val) and the synth seed
-DETECT_FRAMES = {"mouse": (2000, 300, 11), "fish": (1500, 200, 21), "hand": (1500, 200, 21)}
+# detect_val chooses the verifier's thresholds (train.verifier.choose_thresholds) and the re-centring: at 300 / 200 / 200
+# frames it held 64 / 49 / 44 without the object, and one empty frame's proposal at 0.98 set the mouse's and the hand's
+# threshold near 0.99 (detect_val found 175 of 236 and 122 of 156 frames with the object), so it holds three times as many
+DETECT_FRAMES = {"mouse": (2000, 900, 11), "fish": (1500, 600, 21), "hand": (1500, 600, 21)}
 # The test_full figures in these comments are the earlier test_full's: 100 frames in 2 shards, so 2 cameras (86-90 with
 # the object). Tried and not kept: the mouse's verifier mined from 8000 detect_train frames instead of 2000 (same detector,
 # steps and width; two seeds each): on 400 mixed-camera frames found 325, 324 against 323, 328 of 356, reported 2, 1
