@@ -65,9 +65,10 @@ VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
 DETECTOR_ARGS = {"fish": ["depth_head=true"], "mouse": ["members=2"]}
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
 VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures on a new machine "
-                 "(each step's commit is in `results/fullframe/steps.json`: every object's steps in one `--no-measure` invocation, "
-                 "the six re-centring choices made again with the estimator of the measurements, then every measurement in one "
-                 "`--measure-only` alone).")
+                 "(each step's commit is in `results/fullframe/steps.json`: every object's steps in one `--no-measure` invocation; "
+                 "in a second, detect_val rendered again at its present size, the verifiers trained again on the same frames "
+                 "(the same weights, thresholds chosen on the larger split) and the re-centring chosen again; then every "
+                 "measurement in one `--measure-only` alone).")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
