@@ -330,7 +330,7 @@ class PoseEstimator:
         return detect(d, k, self.target, g, plane)
 
     def refine(self, d: np.ndarray, k: Intrinsics, guess: np.ndarray, iters: int = 1,
-               fit=training_plane) -> np.ndarray | None:
+               fit: Callable[[np.ndarray], Plane] = training_plane) -> np.ndarray | None:
         """The centre of the object's points in the cube at ``guess`` (3,) mm, as training's crops
         are centred; None when the cube holds no object points (``fit``: the floor's, see
         :func:`train.preprocess.floor_plane`)."""
