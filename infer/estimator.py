@@ -347,10 +347,11 @@ class PoseEstimator:
             out.append((np.asarray(p.center, np.float64) if c is None else c, p))
         return distinct(out, DISTINCT * self.cube_mm)
 
-    def centred(self, d: np.ndarray, k: Intrinsics, guess: np.ndarray, iters: int = 2) -> np.ndarray:
-        """``guess`` (3,) mm refined as training's crops are (:meth:`refine`), or itself where the
-        cube holds no object points."""
-        refined = self.refine(d, k, guess, iters)
+    def centred(self, d: np.ndarray, k: Intrinsics, guess: np.ndarray, iters: int = 2,
+                fit: Callable[[np.ndarray], Plane] = training_plane) -> np.ndarray:
+        """``guess`` (3,) mm refined as training's crops are (:meth:`refine`, ``fit`` its floor's), or
+        itself where the cube holds no object points."""
+        refined = self.refine(d, k, guess, iters, fit)
         return np.asarray(guess, np.float64) if refined is None else refined
 
     def crop(self, d: np.ndarray, k: Intrinsics, centre: np.ndarray, plane: Plane | None = None) -> np.ndarray:
@@ -363,8 +364,7 @@ class PoseEstimator:
         """(network input, centre) of the cube at ``guess`` (3,) mm refined as training's crops are
         (the same pixels); ``plane`` and fewer ``iters``: a faster first pass, the floor fitted once."""
         fit, fitted = remembered()
-        refined = self.refine(d, k, guess, iters, fit)
-        c = np.asarray(guess, np.float64) if refined is None else refined
+        c = self.centred(d, k, guess, iters, fit)
         return self.crop(d, k, c, plane if plane is not None else (fitted[-1] if fitted else None)), c
 
     def prepare(self, depth: np.ndarray, intrinsics, background: np.ndarray | None = None,
