@@ -46,11 +46,13 @@ eval: $(STAMP)
 # Single-frame detection that says "absent" (built-in objects): full frames with and without the object,
 # the learned centre detector, then the verifier of its proposals for the object's para run; the estimator
 # (infer, track) finds both beside the run. About 15 minutes for the mouse on 2 cores. DETECT_ARGS: detector
-# settings, as bench-fullframe's (DETECT_ARGS=members=2 for the mouse, DETECT_ARGS=depth_head=true for the fish).
+# settings, as bench-fullframe's (DETECT_ARGS=members=2 for the mouse, DETECT_ARGS=depth_head=true for the fish);
+# VERIFIER_ARGS: the verifier's (two networks from two seeds, their probabilities averaged, as bench-fullframe's).
 DETECT_FRAMES ?= 2000
 DETECT_STEPS ?= 6000
 DETECT_ARGS ?=
 VERIFIER_STEPS ?= 2000
+VERIFIER_ARGS ?= members=2
 detection: $(STAMP)
 	@test -z "$(URDF)" || { echo "make detection: built-in objects only (OBJECT=mouse, fish or hand)"; exit 2; }; \
 	test -f runs/$(OBJECT)/para-fast/meta.json || { echo "make detection: no runs/$(OBJECT)/para-fast; train it first (make train METHOD=para)"; exit 2; }; \
@@ -58,7 +60,7 @@ detection: $(STAMP)
 	  $(PY) -m synth --object $(OBJECT) --split $$split --n $$n --out data/$(OBJECT)/$$split --workers $(WORKERS) --quiet \
 	    full_frame=true frames.absent=0.2 frames.partial=0.1 shard_size=50 || exit 1; done; \
 	$(PY) -m train.detector --object $(OBJECT) --data data --runs runs --steps $(DETECT_STEPS) --quiet $(DETECT_ARGS) && \
-	$(PY) -m train.verifier --run runs/$(OBJECT)/para-fast --detector runs/$(OBJECT)/detector-fast --data data --steps $(VERIFIER_STEPS) --quiet && \
+	$(PY) -m train.verifier --run runs/$(OBJECT)/para-fast --detector runs/$(OBJECT)/detector-fast --data data --steps $(VERIFIER_STEPS) --quiet $(VERIFIER_ARGS) && \
 	for m in para seq; do test ! -f runs/$(OBJECT)/$$m-fast/meta.json || \
 	  $(PY) -m infer recentre --run runs/$(OBJECT)/$$m-fast --split data/$(OBJECT)/detect_val || exit 1; done
 

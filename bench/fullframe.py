@@ -51,7 +51,17 @@ DETECT_FRAMES = {"mouse": (2000, 900, 11), "fish": (1500, 600, 21), "hand": (150
 # the fish's were no better (within a frame on test_full; the fish's mean 4.38 -> 4.82 mm on 400 more frames).
 # the verifier's training: the mouse's wider and longer (on detect_val: 199 of 227 found against 194 with
 # 2000 steps at width 16, 0 of 73 reported in empty frames with either)
-VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"]}
+# Each verifier is two networks from two seeds, their probabilities averaged (train.verifier.VerifierConfig.members): the
+# single networks' likeliest empty frames differ (the mouse's detect_val: 0.958 and 0.999 alone, 0.844 for the pair). On
+# test_full without a background (seq, the same detector and pose runs, thresholds chosen on detect_val as always), one
+# network -> the pair: the mouse found 313 -> 322 of 359 but 0 -> 1 of 41 empty frames reported (that frame scored 0.989
+# against one network's threshold of 0.9888; 0 of 800 empty frames rendered apart cleared either threshold), the fish
+# 327 -> 328 of 348, 1 -> 1 of 52, the hand 331 -> 345 of 370, 0 of 30. A third mouse network (threshold 0.902) found
+# 322 and reported 1; the crops at 48 pixels instead of 32 (one network) were no better on detect_val (561 against 565
+# of 706 found, 0 reported); positives labelled by the distance to training's crop centre as well as to the true
+# centroid: 619 against 636 found (0 reported) with every proposal kept
+VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24", "members=2"], "fish": ["--steps", "2000", "members=2"],
+                 "hand": ["--steps", "2000", "members=2"]}
 # the fish's detector predicts the centre's depth (train.detector.DetectorConfig.depth_head): on the same data and pose runs,
 # test_full found 84 -> 82 of 87, reported in empty frames 1 -> 0 of 13, wrong objects 3 -> 0, mean over found 6.17 -> 3.41 mm;
 # detect_val 147 -> 145 of 151, 2 -> 0 of 49; the sequences 116 -> 117 of 118 without a background, 116 -> 112 with it.
@@ -121,7 +131,7 @@ def detection_steps(obj: str, data: Path, runs: Path, workers: int, kinds: list[
                                                  "--steps", "6000", "--quiet", *DETECTOR_ARGS.get(obj, [])]))
     steps.append(Step(f"{obj}: train verifier", ["-m", "train.verifier", "--run", str(runs / obj / "para-fast"), "--detector",
                                                  str(runs / obj / "detector-fast"), "--data", str(data), "--quiet",
-                                                 *VERIFIER_ARGS.get(obj, ["--steps", "2000"])]))
+                                                 *VERIFIER_ARGS.get(obj, ["--steps", "2000", "members=2"])]))
     steps += [Step(f"{obj}: choose {m}'s re-centring", ["-m", "infer", "recentre", "--run", str(runs / obj / f"{m}-fast"),
                                                          "--split", str(data / obj / "detect_val")]) for m in ("para", "seq")]
     return steps

@@ -16,12 +16,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch import nn
 
 from infer.centre_detector import CentreDetector
 from infer.detect import Detection, Plane, Target
 from infer.runtime import Compiled, onnx_cache
 from synth.camera import Intrinsics
-from train.verifier import CropNet, VerifierConfig, load_verifier, verifier_input
+from train.verifier import VerifierConfig, load_verifier, verifier_input
 
 
 @dataclass(frozen=True)
@@ -70,7 +71,7 @@ class Verifier:
     """A trained verifier run (:mod:`train.verifier`)."""
 
     cfg: VerifierConfig
-    model: CropNet
+    model: nn.Module  # a CropNet, or the Members of a run with several
     run: Path | None = None
     backend: str = "onnxruntime"  # what runs the network (:mod:`infer.runtime`)
 

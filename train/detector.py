@@ -35,6 +35,7 @@ from skeletons.config import parse_overrides
 from synth.camera import Intrinsics, project
 from synth.shards import Split
 from train.loop import batch_indices, optimizer
+from train.members import combined
 from train.run import CONFIG, METRICS, RunError, load_network_run, save_json, save_weights
 
 NAME = "detector-fast"  # the run folder's name under runs/<object>/
@@ -225,25 +226,8 @@ class CentreNet(nn.Module):
         return self.head(self.mix(b + self.up(F.interpolate(c, scale_factor=2.0, mode="nearest"))))
 
 
-class Members(nn.Module):
-    """Several :class:`CentreNet` trained alike, their outputs averaged (an ensemble: each training
-    misses other frames)."""
-
-    def __init__(self, nets: Sequence[nn.Module]):
-        super().__init__()
-        self.nets = nn.ModuleList(nets)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.stack([net(x) for net in self.nets]).mean(0)
-
-
-def combined(nets: Sequence[nn.Module]) -> nn.Module:
-    """A run's network from its members: the one itself (as runs made before members), else their :class:`Members`."""
-    return nets[0] if len(nets) == 1 else Members(nets)
-
-
 def build(cfg: DetectorConfig) -> nn.Module:
-    """The network of a run: one :class:`CentreNet`, or :class:`Members` of ``cfg.members``."""
+    """The network of a run: one :class:`CentreNet`, or :class:`train.members.Members` of ``cfg.members``."""
     return combined([CentreNet(cfg.width, cfg.outputs) for _ in range(cfg.members)])
 
 

@@ -38,6 +38,7 @@ from skeletons.config import parse_overrides
 from synth.camera import Intrinsics
 from synth.shards import Split
 from train.loop import batch_indices, optimizer
+from train.members import combined
 from train.preprocess import crop_normalized
 from train.run import CONFIG, METRICS, RunError, load_network_run, save_json, save_weights
 
@@ -66,6 +67,14 @@ class VerifierConfig:
     seed: int = 0
     threshold: float = 0.5  # the likeliest proposal below this: absent (chosen on validation)
     threshold_agreed: float = 0.5  # ... when both detectors proposed it
+    # copies trained alike from seeds seed, seed + 1, ..., their probabilities averaged (train.members): each training scores
+    # other empty frames high (the mouse's detect_val: the likeliest empty frame's proposal 0.958 and 0.999 from two seeds,
+    # 0.844 from their pair)
+    members: int = 1
+
+    def __post_init__(self) -> None:
+        if self.members < 1:
+            raise ValueError(f"verifier setting members={self.members}: expected at least 1")
 
 
 def config_for(obj: str, cube_mm: float, view: str, overrides: Sequence[str] = ()) -> VerifierConfig:
@@ -245,8 +254,18 @@ def probabilities(model: nn.Module, x: np.ndarray, batch: int = 512) -> np.ndarr
 
 # --- training and the run folder ----------------------------------------------------------------
 
-def fit(cfg: VerifierConfig, ex: Examples, progress: bool = True) -> CropNet:
-    """The network trained on ``ex`` (positives weighted to balance the classes)."""
+def fit(cfg: VerifierConfig, ex: Examples, progress: bool = True) -> nn.Module:
+    """The run's network trained on ``ex``: ``cfg.members`` of them from seeds ``cfg.seed``, ``cfg.seed`` + 1, ..."""
+    return combined([fit_one(dataclasses.replace(cfg, seed=cfg.seed + m), ex, progress) for m in range(cfg.members)], probabilities=True)
+
+
+def build(cfg: VerifierConfig) -> nn.Module:
+    """The network of a run: one :class:`CropNet`, or :class:`train.members.Members` of ``cfg.members``."""
+    return combined([CropNet(cfg.width) for _ in range(cfg.members)], probabilities=True)
+
+
+def fit_one(cfg: VerifierConfig, ex: Examples, progress: bool = True) -> CropNet:
+    """One network trained on ``ex`` from ``cfg.seed`` (positives weighted to balance the classes)."""
     torch.manual_seed(cfg.seed)
     model = CropNet(cfg.width)
     opt, sched = optimizer(model.parameters(), cfg, cfg.steps)
@@ -298,9 +317,9 @@ def train(cfg: VerifierConfig, propose: Proposer, refine, data: Path, out: Path,
     return out
 
 
-def load_verifier(folder: str | Path) -> tuple[VerifierConfig, CropNet]:
+def load_verifier(folder: str | Path) -> tuple[VerifierConfig, nn.Module]:
     """(config, network in eval mode) of a verifier run folder."""
-    return load_network_run(folder, VerifierConfig, lambda cfg: CropNet(cfg.width), "context", "verifier", "train.verifier")
+    return load_network_run(folder, VerifierConfig, build, "context", "verifier", "train.verifier")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

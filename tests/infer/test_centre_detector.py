@@ -22,7 +22,6 @@ from train.detector import (
     DetectorConfig,
     GridMap,
     Grids,
-    Members,
     build,
     choose_threshold,
     fit,
@@ -32,6 +31,7 @@ from train.detector import (
     sample_centre,
     validate,
 )
+from train.members import Members
 from train.run import CONFIG, save_json, save_weights
 
 K = Intrinsics(570.3, 570.3, 320.0, 240.0, 640, 480)

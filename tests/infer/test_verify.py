@@ -25,9 +25,11 @@ from train.verifier import (
     augment,
     choose_thresholds,
     fit,
+    fit_one,
     frame_best,
     frame_cost,
     label_of,
+    load_verifier,
     probabilities,
     verifier_input,
     void_edges,
@@ -108,6 +110,32 @@ def test_verifier_augmentation_without_void_draws_as_before():
     old = augment(x, np.random.default_rng(3), True)
     assert np.array_equal(old, augment(x, np.random.default_rng(3), True, void=0.0))
     assert not np.array_equal(old, augment(x, np.random.default_rng(3), True, void=1.0))
+
+
+def test_a_verifier_of_two_members_is_the_mean_logit_of_two_seeds_and_loads_as_saved(tmp_path: Path):
+    """members=2: the networks fit_one trains from seed and seed + 1, their probabilities averaged; the run
+    folder loads back to the same outputs."""
+    from dataclasses import asdict, replace
+
+    from train.run import save_json, save_weights
+
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(4)
+    x = rng.uniform(-1, 1, (40, 2, 16, 16)).astype(np.float32)
+    ex = Examples(x, (x[:, 0].mean((1, 2)) > 0).astype(np.float32), np.arange(40), np.zeros(40, bool), np.ones(40, bool))
+    cfg = replace(CFG, px=16, steps=12, seed=3, members=2)
+    pair = fit(cfg, ex, progress=False)
+    alone = [fit_one(replace(cfg, seed=s), ex, progress=False) for s in (3, 4)]
+    with torch.no_grad():
+        want = torch.logit((torch.sigmoid(alone[0](torch.from_numpy(x))) + torch.sigmoid(alone[1](torch.from_numpy(x)))) / 2)
+        assert torch.allclose(pair(torch.from_numpy(x)), want, atol=1e-5)
+        assert not torch.allclose(alone[0](torch.from_numpy(x)), alone[1](torch.from_numpy(x)), atol=1e-3)
+        save_weights(pair, tmp_path)
+        save_json(tmp_path / "config.json", asdict(cfg))
+        cfg2, loaded = load_verifier(tmp_path)
+        assert cfg2.members == 2 and torch.allclose(loaded(torch.from_numpy(x)), want, atol=1e-5)
+    with pytest.raises(ValueError, match="members=0: expected at least 1"):
+        VerifierConfig(members=0)
 
 
 @pytest.fixture(scope="module")
