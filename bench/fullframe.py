@@ -59,7 +59,10 @@ DETECT_FRAMES = {"mouse": (2000, 900, 11), "fish": (1500, 600, 21), "hand": (150
 # 327 -> 328 of 348, 1 -> 1 of 52, the hand 331 -> 345 of 370, 0 of 30. A third mouse network (threshold 0.902) found
 # 322 and reported 1; the crops at 48 pixels instead of 32 (one network) were no better on detect_val (561 against 565
 # of 706 found, 0 reported); positives labelled by the distance to training's crop centre as well as to the true
-# centroid: 619 against 636 found (0 reported) with every proposal kept
+# centroid: 619 against 636 found (0 reported) with every proposal kept. The mouse's pair trained with void=0.5 (drop-offs in
+# the context, train.verifier.void_edges) found 311 of test_full (0 reported; with the empty view 337 against the pair's
+# 339) and 100 of the held-out mazes' 365 against the pair's 67 (0 of 35 reported by either), at a threshold of 0.996 that
+# one of the 800 empty frames rendered apart came within 0.002 of: not kept
 VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24", "members=2"], "fish": ["--steps", "2000", "members=2"],
                  "hand": ["--steps", "2000", "members=2"]}
 # the fish's detector predicts the centre's depth (train.detector.DetectorConfig.depth_head): on the same data and pose runs,
