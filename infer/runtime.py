@@ -78,8 +78,8 @@ def onnx_bytes(module: nn.Module, examples: Sequence[torch.Tensor]) -> bytes:
 
 # the sources that define the exported graphs: an export made by other code is not read back, even where
 # it would pass the check against torch (a rewrite with the same outputs and half the ops would go unused)
-GRAPH_SOURCES = ("train/models.py", "train/levels.py", "train/nets.py", "train/detector.py", "train/verifier.py", "skeletons/lie.py",
-                 "skeletons/kinematics.py", "infer/estimator.py")
+GRAPH_SOURCES = ("train/models.py", "train/levels.py", "train/nets.py", "train/detector.py", "train/verifier.py", "train/members.py",
+                 "skeletons/lie.py", "skeletons/kinematics.py", "infer/estimator.py")
 
 
 @functools.cache

@@ -28,8 +28,14 @@ class Members(nn.Module):
         out = torch.stack([net(x) for net in self.nets])
         if not self.probabilities:
             return out.mean(0)
-        p = torch.sigmoid(out).mean(0).clamp(1e-7, 1 - 1e-7)
-        return torch.log(p) - torch.log1p(-p)
+        # logit(mean sigmoid) = log sum sigmoid(l) - log sum sigmoid(-l), in log space, so that saturated members stay exact
+        return torch.logsumexp(log_sigmoid(out), 0) - torch.logsumexp(log_sigmoid(-out), 0)
+
+
+def log_sigmoid(x: torch.Tensor) -> torch.Tensor:
+    """log sigmoid(x) from exp(-|x|), precise in both tails after export: ONNX Runtime's Sigmoid is precise in absolute
+    terms only, so log(Sigmoid(-14)) (how F.logsigmoid exports) came out 0.06 off, and a verifier pair's logit with it."""
+    return torch.clamp(x, max=0.0) - torch.log(1.0 + torch.exp(-x.abs()))
 
 
 def combined(nets: Sequence[nn.Module], probabilities: bool = False) -> nn.Module:

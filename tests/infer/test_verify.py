@@ -138,6 +138,34 @@ def test_a_verifier_of_two_members_is_the_mean_logit_of_two_seeds_and_loads_as_s
         VerifierConfig(members=0)
 
 
+class _Logit(torch.nn.Module):
+    """A stub member: its logit is the input's first pixel times ``gain``."""
+
+    def __init__(self, gain: float):
+        super().__init__()
+        self.gain = gain
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x[:, 0, 0, 0] * self.gain
+
+
+def test_a_pair_s_probability_is_the_mean_of_its_members_even_saturated_and_through_onnx_runtime():
+    """Members that are sure (logits to +-30) average to the logit of their mean probability (float64
+    oracle), in torch and as ONNX Runtime runs the export (log(Sigmoid) there was 0.06 off at -14)."""
+    from infer.runtime import Compiled
+    from train.members import Members
+
+    pair = Members([_Logit(1.0), _Logit(1.15)], probabilities=True)
+    x = torch.linspace(-26.0, 26.0, 41).reshape(41, 1, 1, 1).repeat(1, 2, 4, 4)
+    a = x[:, 0, 0, 0].double()
+    want = torch.logit((torch.sigmoid(a) + torch.sigmoid(1.15 * a)) / 2)
+    with torch.no_grad():
+        assert torch.allclose(pair(x).double(), want, atol=1e-4)
+        net = Compiled(pair, "onnxruntime", "pair", None)
+        got = torch.cat([net(x[i : i + 1]) for i in range(len(x))]).double()
+    assert net.fell_back == "" and torch.allclose(got, want, atol=1e-3), float((got - want).abs().max())
+
+
 @pytest.fixture(scope="module")
 def trained() -> Verifier:
     torch.manual_seed(0)
