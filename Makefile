@@ -47,12 +47,12 @@ eval: $(STAMP)
 # the learned centre detector, then the verifier of its proposals for the object's para run; the estimator
 # (infer, track) finds both beside the run. About 15 minutes for the mouse on 2 cores. DETECT_ARGS: detector
 # settings, as bench-fullframe's (DETECT_ARGS=members=2 for the mouse, DETECT_ARGS=depth_head=true for the fish);
-# VERIFIER_ARGS: the verifier's (two networks from two seeds, their probabilities averaged, as bench-fullframe's).
+# VERIFIER_ARGS: the verifier's (VERIFIER_ARGS=members=2 for the hand: two networks, their probabilities averaged).
 DETECT_FRAMES ?= 2000
 DETECT_STEPS ?= 6000
 DETECT_ARGS ?=
 VERIFIER_STEPS ?= 2000
-VERIFIER_ARGS ?= members=2
+VERIFIER_ARGS ?=
 detection: $(STAMP)
 	@test -z "$(URDF)" || { echo "make detection: built-in objects only (OBJECT=mouse, fish or hand)"; exit 2; }; \
 	test -f runs/$(OBJECT)/para-fast/meta.json || { echo "make detection: no runs/$(OBJECT)/para-fast; train it first (make train METHOD=para)"; exit 2; }; \

@@ -51,20 +51,22 @@ DETECT_FRAMES = {"mouse": (2000, 900, 11), "fish": (1500, 600, 21), "hand": (150
 # the fish's were no better (within a frame on test_full; the fish's mean 4.38 -> 4.82 mm on 400 more frames).
 # the verifier's training: the mouse's wider and longer (on detect_val: 199 of 227 found against 194 with
 # 2000 steps at width 16, 0 of 73 reported in empty frames with either)
-# Each verifier is two networks from two seeds, their probabilities averaged (train.verifier.VerifierConfig.members): the
-# single networks' likeliest empty frames differ (the mouse's detect_val: 0.958 and 0.999 alone, 0.844 for the pair). On
-# test_full without a background (seq, the same detector and pose runs, thresholds chosen on detect_val as always), one
-# network -> the pair: the mouse found 313 -> 322 of 359 but 0 -> 1 of 41 empty frames reported (that frame scored 0.989
-# against one network's threshold of 0.9888; 0 of 800 empty frames rendered apart cleared either threshold), the fish
-# 327 -> 328 of 348, 1 -> 1 of 52, the hand 331 -> 345 of 370, 0 of 30. A third mouse network (threshold 0.902) found
-# 322 and reported 1; the crops at 48 pixels instead of 32 (one network) were no better on detect_val (561 against 565
-# of 706 found, 0 reported); positives labelled by the distance to training's crop centre as well as to the true
-# centroid: 619 against 636 found (0 reported) with every proposal kept. The mouse's pair trained with void=0.5 (drop-offs in
-# the context, train.verifier.void_edges) found 311 of test_full (0 reported; with the empty view 337 against the pair's
-# 339) and 100 of the held-out mazes' 365 against the pair's 67 (0 of 35 reported by either), at a threshold of 0.996 that
-# one of the 800 empty frames rendered apart came within 0.002 of: not kept
-VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24", "members=2"], "fish": ["--steps", "2000", "members=2"],
-                 "hand": ["--steps", "2000", "members=2"]}
+# The hand's verifier is two networks from two seeds, their probabilities averaged (train.verifier.VerifierConfig.members):
+# the single networks' likeliest empty frames differ (the mouse's detect_val: 0.958 and 0.999 alone, 0.844 for the pair).
+# Through the whole pipeline (seq, no background, the same detector and pose runs, thresholds chosen on detect_val's
+# proposals as always), one network -> the pair, found and empty frames reported on detect_val; test_full:
+# - the hand 436 -> 451 of 489, 1 -> 1 of 111; 331 -> 345 of 370, 0 -> 0 of 30;
+# - the mouse 639 -> 644 of 706, 0 -> 2 of 194; 313 -> 322 of 359, 0 -> 1 of 41;
+# - the fish 455 -> 461 of 476, 0 -> 1 of 124; 327 -> 328 of 348, 1 -> 1 of 52.
+# The mouse's and the fish's pairs only moved along the trade of found against reported, so they keep one network. The
+# mouse's two detect_val reports are rescues (PoseEstimator.rescued; without rescues the pair found 631 and reported 0):
+# re-centred on the pose network's estimate, empty frames' candidates scored up to 0.9956 by the pair, 0.944 by one network.
+# Tried and not kept, the mouse (detect_val's proposals: found of 706, 0 of 194 reported): a third network (test_full 322
+# found, 1 reported); crops at 48 pixels instead of 32 (561 against 565); positives labelled by the distance to training's
+# crop centre as well as to the true centroid (619 against 636, every proposal kept); the pair trained with void=0.5
+# (test_full 311 found, 0 reported; the held-out mazes 100 of 365 against the pair's 67, at a threshold of 0.996 that one
+# of 800 empty frames rendered apart came within 0.002 of)
+VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"], "fish": ["--steps", "2000"], "hand": ["--steps", "2000", "members=2"]}
 # the fish's detector predicts the centre's depth (train.detector.DetectorConfig.depth_head): on the same data and pose runs,
 # test_full found 84 -> 82 of 87, reported in empty frames 1 -> 0 of 13, wrong objects 3 -> 0, mean over found 6.17 -> 3.41 mm;
 # detect_val 147 -> 145 of 151, 2 -> 0 of 49; the sequences 116 -> 117 of 118 without a background, 116 -> 112 with it.
@@ -134,7 +136,7 @@ def detection_steps(obj: str, data: Path, runs: Path, workers: int, kinds: list[
                                                  "--steps", "6000", "--quiet", *DETECTOR_ARGS.get(obj, [])]))
     steps.append(Step(f"{obj}: train verifier", ["-m", "train.verifier", "--run", str(runs / obj / "para-fast"), "--detector",
                                                  str(runs / obj / "detector-fast"), "--data", str(data), "--quiet",
-                                                 *VERIFIER_ARGS.get(obj, ["--steps", "2000", "members=2"])]))
+                                                 *VERIFIER_ARGS.get(obj, ["--steps", "2000"])]))
     steps += [Step(f"{obj}: choose {m}'s re-centring", ["-m", "infer", "recentre", "--run", str(runs / obj / f"{m}-fast"),
                                                          "--split", str(data / obj / "detect_val")]) for m in ("para", "seq")]
     return steps
