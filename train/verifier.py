@@ -69,7 +69,8 @@ class VerifierConfig:
     threshold_agreed: float = 0.5  # ... when both detectors proposed it
     # copies trained alike from seeds seed, seed + 1, ..., their probabilities averaged (train.members): each training scores
     # other empty frames high (the mouse's detect_val: the likeliest empty frame's proposal 0.958 and 0.999 from two seeds,
-    # 0.844 from their pair)
+    # 0.844 from their pair). The threshold is lower and more frames are found; whether fewer empty frames are reported is
+    # the object's (bench.fullframe.VERIFIER_ARGS: the hand's pair found 15 more of detect_val's 489 and reported as many)
     members: int = 1
 
     def __post_init__(self) -> None:

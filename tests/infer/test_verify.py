@@ -112,7 +112,7 @@ def test_verifier_augmentation_without_void_draws_as_before():
     assert not np.array_equal(old, augment(x, np.random.default_rng(3), True, void=1.0))
 
 
-def test_a_verifier_of_two_members_is_the_mean_logit_of_two_seeds_and_loads_as_saved(tmp_path: Path):
+def test_a_verifier_of_two_members_is_the_mean_probability_of_two_seeds_and_loads_as_saved(tmp_path: Path):
     """members=2: the networks fit_one trains from seed and seed + 1, their probabilities averaged; the run
     folder loads back to the same outputs."""
     from dataclasses import asdict, replace
