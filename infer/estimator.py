@@ -168,19 +168,20 @@ def training_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
     return n[best], float(d[best])
 
 
-def remembered() -> tuple[Callable[[np.ndarray], Plane], list[Plane]]:
-    """:func:`training_plane` and the list of the planes it fitted: a crop takes the floor of the
+class Remembered:
+    """:func:`training_plane`, keeping the last plane it fitted: a crop takes the floor of the
     refinement's last step (a few mm from the crop's centre) instead of fitting its own. On the
     mouse's test_full (seq, 3 passes, 400 frames, one process, 3 rounds alternated), the re-centring
     passes and the first crop so: the same 314 frames found, mean over found 9.86 -> 9.69 mm, 0.94x
     the time per frame (11.95 -> 11.24 ms, the rounds' median). Tried and not kept: the floor fitted
     once, at a pass's start, for every step and the crop: 0.88x the time, but 9.86 -> 10.75 mm."""
-    fitted: list[Plane] = []
 
-    def fit(points: np.ndarray) -> Plane:
-        fitted.append(training_plane(points))
-        return fitted[-1]
-    return fit, fitted
+    def __init__(self) -> None:
+        self.last: Plane | None = None  # None until it has fitted one
+
+    def __call__(self, points: np.ndarray) -> Plane:
+        self.last = training_plane(points)
+        return self.last
 
 
 class ParaPass(nn.Module):
@@ -363,9 +364,9 @@ class PoseEstimator:
                 iters: int = 2) -> tuple[np.ndarray, np.ndarray]:
         """(network input, centre) of the cube at ``guess`` (3,) mm refined as training's crops are
         (the same pixels); ``plane`` and fewer ``iters``: a faster first pass, the floor fitted once."""
-        fit, fitted = remembered()
+        fit = Remembered()
         c = self.centred(d, k, guess, iters, fit)
-        return self.crop(d, k, c, plane if plane is not None else (fitted[-1] if fitted else None)), c
+        return self.crop(d, k, c, plane if plane is not None else fit.last), c
 
     def prepare(self, depth: np.ndarray, intrinsics, background: np.ndarray | None = None,
                 at: np.ndarray | None = None,
@@ -390,9 +391,9 @@ class PoseEstimator:
         """(network input, centre) of a re-centring pass around an estimate's keypoints (T, 3) mm, by
         the run's :class:`infer.recentring.Recentring` (or ``rule``)."""
         rule = rule or self.recentring
-        fit, fitted = remembered()
+        fit = Remembered()
         centre = rule.around(keypoints.mean(0).astype(np.float64), lambda c, n: self.refine(d, k, c, n, fit))
-        return self.crop(d, k, centre, fitted[-1] if fitted else None), centre
+        return self.crop(d, k, centre, fit.last), centre
 
     def crop_around(self, depth: np.ndarray, intrinsics, keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(network input, centre) of the cube around an estimate's keypoint centroid, refined as
