@@ -52,6 +52,16 @@ DISTINCT = 0.2  # refined proposals nearer than this (cubes) to an earlier one a
 # 3x the cost; a likeliest under RESCUE_MIN is not tried (a third fewer calls, the same frames found).
 RESCUE = 1
 RESCUE_MIN = 0.003
+# Tried and not kept (the mouse, seq, no background; detect_val / test_full found of 706 / 359, empty frames reported of
+# 194 / 41, wrong objects; cost = misses + 5 x (reported + wrong)). Half the mouse's test_full misses are home cages, where
+# the heatmap's peak is at the mouse but the depth under it is the wire lid's, 150-190 mm nearer. After the heatmap's peaks,
+# a candidate at the farther layer seen around the first peak (the 25th percentile of the window's depths more than
+# 0.3 cubes beyond its near layer, when 15% of its pixels lie there): test_full 313 -> 320 (mean 8.38 -> 7.79 mm), but
+# detect_val 632 -> 640 with 1 -> 4 wrong objects (one under an operant chamber's grid floor at 1.000), cost 79 -> 86; a
+# gap of 0.9 cubes: 637 found, 2 wrong, cost 79 (test_full 314, 7.35 mm); with the verifier trained again on proposals
+# that hold that candidate: its threshold 0.989 -> 0.995, detect_val 613 found, 2 reported (cost 113). The verifier's
+# threshold through the whole pipeline instead of its choice on detect_val's proposals (0.989): 0.97 has detect_val's
+# least cost (641 found, 0 reported, cost 70) but reports one of test_full's 41 empty frames (its best at 0.9888).
 
 
 def find_run(run: Path, choice: str | Path | None, beside: str, what: str, trainer: str) -> Path | None:
