@@ -71,7 +71,12 @@ VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"], "fish": ["--steps", "
 # test_full found 84 -> 82 of 87, reported in empty frames 1 -> 0 of 13, wrong objects 3 -> 0, mean over found 6.17 -> 3.41 mm;
 # detect_val 147 -> 145 of 151, 2 -> 0 of 49; the sequences 116 -> 117 of 118 without a background, 116 -> 112 with it.
 # The hand's was worse (test_full 77 -> 67 of 90), the mouse's mixed (test_full 76 -> 77 of 86, detect_val 205 -> 208 of 232,
-# the sequences 83 -> 74 of 93, the held-out mazes 26 -> 28 of 87): not used there.
+# the sequences 83 -> 74 of 93, the held-out mazes 26 -> 28 of 87): not used there. The mouse's again on today's data, as
+# its pair (members=2 depth_head=true, its verifier trained on its proposals as VERIFIER_ARGS says; seq, no background,
+# through the whole pipeline): detect_val found 632 -> 620 of 706, reported 0 -> 1 of 194, mean 7.49 -> 6.88 mm; test_full
+# 313 -> 310 of 359, 0 -> 0 of 41, mean over found 8.38 -> 6.21 mm, wrong objects 2 -> 0; the sequences 117 -> 117 of
+# 117; the held-out mazes 34 -> 96 of 365 (mean 11.43 -> 10.97). Fewer frames found on both in-distribution splits, and the
+# verifier's threshold at any of 0.96-0.99 reported an empty detect_val frame: not used, though it generalises better.
 # The mouse's detector is two networks trained alike, averaged (train.detector.DetectorConfig.members): behind one verifier,
 # two single trainings found 71 and 76 of test_full's 86 frames with the object, the pair 79 (the sequences 84, 90 -> 87 of
 # 93; the held-out mazes 20, 20 -> 20 of 87; 0 empty frames reported by any). The fish's pair was no better (82, 83 -> 82 of
