@@ -58,7 +58,10 @@ RESCUE_MIN = 0.003
 # a candidate at the farther layer seen around the first peak (the 25th percentile of the window's depths more than
 # 0.3 cubes beyond its near layer, when 15% of its pixels lie there): test_full 313 -> 320 (mean 8.38 -> 7.79 mm), but
 # detect_val 632 -> 640 with 1 -> 4 wrong objects (one under an operant chamber's grid floor at 1.000), cost 79 -> 86; a
-# gap of 0.9 cubes: 637 found, 2 wrong, cost 79 (test_full 314, 7.35 mm); with the verifier trained again on proposals
+# gap of 0.9 cubes: 637 found, 2 wrong, cost 79 (test_full 314, 7.35 mm); candidates at the window's 50th, 75th and 90th
+# percentiles beyond 0.2 cubes past its near layer: detect_val 638 found, 3 wrong, cost 83, test_full 320, 1 wrong, cost 56 ->
+# 44 (of test_full's home-cage misses, 8 had their first peak within 25 mm of the mouse across the image but 66-164 mm
+# too near, the verifier at 0.88-1.00 on the true centre); with the verifier trained again on proposals
 # that hold that candidate: its threshold 0.989 -> 0.995, detect_val 613 found, 2 reported (cost 113). The verifier's
 # threshold through the whole pipeline instead of its choice on detect_val's proposals (0.989): 0.97 has detect_val's
 # least cost (641 found, 0 reported, cost 70) but reports one of test_full's 41 empty frames (its best at 0.9888).
