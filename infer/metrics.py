@@ -97,6 +97,13 @@ def seq_resets(run: Path) -> list[int] | None:
     return metrics.get("stages_reset")
 
 
+def seq_stages(run: Path) -> int | None:
+    """How many stages a seq run has (one per keypoint and sweep; None: not a seq run): its validation curve's length."""
+    path = Path(run) / "metrics.json"
+    curve = (json.loads(path.read_text()) if path.is_file() else {}).get("val_mean_mm_after_stage")
+    return None if curve is None else len(curve)
+
+
 def evaluate_crops(est: PoseEstimator, data: Prepared, gt: np.ndarray, method: str) -> CropResult:
     """Predictions and errors of one method on prepared crops with ground truth (N, T, 3) mm."""
     torch.set_num_threads(2)

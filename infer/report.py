@@ -65,9 +65,10 @@ def markdown(results: dict[str, Any], sets: dict[str, str], has_seq: bool) -> st
           "Pipeline FPS: detection, crops and network on full frames at batch 1, without a background.", ""]
     for key, title in sets.items():
         md += [f"## {title}", "", *table(results, key), ""]
-    resets = {m: r.get("stages_reset") for m, r in results["methods"].items() if r.get("stages_reset") is not None}
-    for m, reset in resets.items():
-        md += [f"{METHODS[m].label}: {len(reset)} of {results['num_keypoints']} stages reset to the identity by validation"
+    resets = {m: r for m, r in results["methods"].items() if r.get("stages_reset") is not None}
+    for m, r in resets.items():  # results written before "stages" existed: one sweep, a stage per keypoint
+        reset = r["stages_reset"]
+        md += [f"{METHODS[m].label}: {len(reset)} of {r.get('stages') or results['num_keypoints']} stages reset to the identity by validation"
                + (f" (stages {', '.join(map(str, reset))})." if reset else "."), ""]
     md += [f"![largest error](cdf_max.png) ![mean error](cdf_mean.png) (x-axis to {results['curve_range_mm']:.0f} mm)", "",
            "![per keypoint](per_keypoint.png)", "",

@@ -103,7 +103,9 @@ def test_eval_writes_every_report_file(runs: Path, tiny_data: Path, tmp_path: Pa
         assert r["fps_batch1"] > 0 and ff["frames_with_object"] + ff["frames_without_object"] == 6 and ff["found"] <= 6
         bg = ff["with_background"]  # test_full stores each frame's empty view: the same frames measured with it
         assert bg["frames_with_object"] == ff["frames_with_object"] and bg["found"] <= bg["frames_with_object"]
-    assert res["methods"]["seq"]["stages_reset"] is not None and len(res["methods"]["seq"]["stages_reset"]) <= 5
+    seq = res["methods"]["seq"]
+    assert seq["stages_reset"] is not None and len(seq["stages_reset"]) <= seq["stages"]
+    assert seq["stages"] == len(load_model(Path(seq["run"]))[2].stages)  # the network's own stages (keypoints x sweeps)
     text = (folder / "report.md").read_text()
     assert "| deep-L2S-seq |" in text and "| CNN-baseline |" in text and "% found)" in text and "with its empty view" in text
     assert "stages reset to the identity by validation" in text

@@ -49,7 +49,10 @@ def test_one_keypoint_set_per_table_and_found_rate_beside_full_frame_means() -> 
             "reported) | 120 |") in table(res, "nyu14")[2]
     md = markdown(_res(), {"nyu14": "NYU-14", "all": "all 23 keypoints"}, True)
     assert "## NYU-14" in md and "## all 23 keypoints" in md and "| deep-L2S-seq | 11.25 |" in md
-    assert "2 of 23 stages reset to the identity by validation (stages 3, 7)." in md
+    assert "2 of 23 stages reset to the identity by validation (stages 3, 7)." in md  # written before "stages": one sweep
+    res = _res()
+    res["methods"]["seq"]["stages"] = 69  # three sweeps over 23 keypoints (make demo's mouse said "11 of 5 stages")
+    assert "2 of 69 stages reset to the identity by validation (stages 3, 7)." in markdown(res, {"nyu14": "NYU-14"}, True)
     res = _res()
     res["methods"]["seq"]["runs_on"] = "torch (ONNX Runtime differs from torch by 0.3 on the export example)"
     assert "| 120 (torch) | 900 (torch) | 40 |" in table(res, "nyu14")[2]  # FPS says what ran it
