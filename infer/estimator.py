@@ -54,7 +54,7 @@ RESCUE = 1
 RESCUE_MIN = 0.003
 # Tried and not kept (the mouse, seq, no background; detect_val / test_full found of 706 / 359, empty frames reported of
 # 194 / 41, wrong objects; cost = misses + 5 x (reported + wrong)). Half the mouse's test_full misses are home cages, where
-# the heatmap's peak is at the mouse but the depth under it is the wire lid's, 150-190 mm nearer. After the heatmap's peaks,
+# the heatmap's peak is at the mouse but the depth under it is the wire lid's or its frame's. After the heatmap's peaks,
 # a candidate at the farther layer seen around the first peak (the 25th percentile of the window's depths more than
 # 0.3 cubes beyond its near layer, when 15% of its pixels lie there): test_full 313 -> 320 (mean 8.38 -> 7.79 mm), but
 # detect_val 632 -> 640 with 1 -> 4 wrong objects (one under an operant chamber's grid floor at 1.000), cost 79 -> 86; a
@@ -64,7 +64,7 @@ RESCUE_MIN = 0.003
 # too near, the verifier at 0.88-1.00 on the true centre); with the verifier trained again on proposals
 # that hold that candidate: its threshold 0.989 -> 0.995, detect_val 613 found, 2 reported (cost 113). The verifier's
 # threshold through the whole pipeline instead of its choice on detect_val's proposals (0.989): 0.97 has detect_val's
-# least cost (641 found, 0 reported, cost 70) but reports one of test_full's 41 empty frames (its best at 0.9888).
+# least cost (641 found, 0 reported, cost 70) but reports one of test_full's 41 empty frames (frame 59: 0.98880 against 0.98884).
 
 
 def find_run(run: Path, choice: str | Path | None, beside: str, what: str, trainer: str) -> Path | None:

@@ -43,8 +43,7 @@ def _method_result(est: PoseEstimator, crop: metrics.CropResult, data: Prepared,
             "per_keypoint_mm": crop.dist.mean(0).tolist(), "run": str(est.run),
             "fps_batch1": metrics.network_fps(est, data, 1), "fps_batch64": metrics.network_fps(est, data, 64),
             "runs_on": est.net.runs_on,  # after its timing: a network whose export failed ran in torch
-            "full_frames": metrics.full_frames(est, full_dir, table_set, full_limit), "stages_reset": metrics.seq_resets(est.run),
-            "stages": metrics.seq_stages(est.run)}
+            "full_frames": metrics.full_frames(est, full_dir, table_set, full_limit), **metrics.seq_stages(est.run)}
 
 
 def _pictures(folder: Path, split: Split, crops: dict[str, metrics.CropResult], ests: dict[str, PoseEstimator],

@@ -90,18 +90,13 @@ def full_frames(est: PoseEstimator, folder: Path, keypoints: list[int], limit: i
     return out
 
 
-def seq_resets(run: Path) -> list[int] | None:
-    """The stages of a seq run that validation reset to the identity (None: not a seq run)."""
+def seq_stages(run: Path) -> dict[str, Any]:
+    """A seq run's ``stages_reset`` (the stages validation reset to the identity) and ``stages`` (how many it has,
+    one per keypoint and sweep: its validation curve's length), each None for a run that is not seq."""
     path = Path(run) / "metrics.json"
     metrics = json.loads(path.read_text()) if path.is_file() else {}
-    return metrics.get("stages_reset")
-
-
-def seq_stages(run: Path) -> int | None:
-    """How many stages a seq run has (one per keypoint and sweep; None: not a seq run): its validation curve's length."""
-    path = Path(run) / "metrics.json"
-    curve = (json.loads(path.read_text()) if path.is_file() else {}).get("val_mean_mm_after_stage")
-    return None if curve is None else len(curve)
+    curve = metrics.get("val_mean_mm_after_stage")
+    return {"stages_reset": metrics.get("stages_reset"), "stages": None if curve is None else len(curve)}
 
 
 def evaluate_crops(est: PoseEstimator, data: Prepared, gt: np.ndarray, method: str) -> CropResult:
