@@ -34,6 +34,7 @@ from train.run import CONFIG, META, METRICS, load_state, load_weights, run_dir, 
 class Rank:
     rank: int = 0
     world: int = 1
+    owns_group: bool = False  # init_distributed made the process group, so the run ends it
 
     @property
     def main(self) -> bool:
@@ -43,9 +44,19 @@ class Rank:
 def init_distributed() -> Rank:
     """Join the torchrun process group when launched by torchrun."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world > 1 and not dist.is_initialized():
+    owns = world > 1 and not dist.is_initialized()
+    if owns:
         dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
-    return Rank(int(os.environ.get("RANK", "0")), world)
+    return Rank(int(os.environ.get("RANK", "0")), world, owns)
+
+
+def end_distributed(rank: Rank) -> None:
+    """Wait for every rank, then end the process group this run made. Call it once DDP is released:
+    a group left to the interpreter's exit can abort the process (SIGABRT in gloo's teardown)."""
+    if rank.world > 1:
+        dist.barrier()
+    if rank.owns_group:
+        dist.destroy_process_group()
 
 
 def batch_indices(n: int, batch: int, step: int, seed: int) -> np.ndarray:
@@ -173,6 +184,6 @@ def train(cfg: TrainConfig, stop_after: int | None = None, progress: bool = True
                       "history": history, "train_samples": len(train_set)}
             save_json(folder / METRICS, result)
         writer.close()
-    if rank.world > 1:
-        dist.barrier()
+    del net  # DDP's reducer holds the group's pending work
+    end_distributed(rank)
     return result

@@ -175,6 +175,8 @@ def _ddp_worker(rank: int, port: int, images, joints, out_dir: str) -> None:
     keypoint_loss(ddp(images[rank::2]), joints[rank::2]).backward()
     if rank == 0:
         torch.save({k: p.grad for k, p in model.named_parameters()}, os.path.join(out_dir, "ddp.pt"))
+    del ddp  # as train.loop.end_distributed: release DDP, wait for both ranks, then end the group
+    torch.distributed.barrier()
     torch.distributed.destroy_process_group()
 
 
