@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -163,6 +164,13 @@ def test_run_rebuilds_from_its_own_config(prepared, tmp_path: Path) -> None:
     assert model(prepared[1].images[:2]).shape == (2, skel.num_keypoints, 3)
 
 
+def _free_port() -> int:
+    """A port no process listens on now, so two runs of the suite on one machine do not meet."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def _ddp_worker(rank: int, port: int, images, joints, out_dir: str) -> None:
     os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE="2")
     torch.distributed.init_process_group("gloo", rank=rank, world_size=2)
@@ -183,7 +191,7 @@ def _ddp_worker(rank: int, port: int, images, joints, out_dir: str) -> None:
 def test_ddp_gradient_equals_single_process(prepared, tmp_path: Path) -> None:
     train_set, _ = prepared
     images, joints = train_set.images[:16], train_set.joints[:16]
-    port = 29500 + os.getpid() % 1000
+    port = _free_port()
     torch.multiprocessing.spawn(_ddp_worker, args=(port, images, joints, str(tmp_path)), nprocs=2, join=True)
     torch.manual_seed(0)
     model = Para(resolve("mouse", "para", "tiny"), skeletons.load("mouse"), 150.0)
@@ -197,7 +205,7 @@ def test_ddp_gradient_equals_single_process(prepared, tmp_path: Path) -> None:
 
 
 def test_torchrun_trains_tiny_preset(tiny_data: Path, tmp_path: Path) -> None:
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", str(29700 + os.getpid() % 200),
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", str(_free_port()),
            "-m", "train", "--object", "mouse", "--method", "para", "--preset", "tiny", "--quiet",
            f"data={tiny_data}", f"runs={tmp_path}", "steps=4", "eval_every=4"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env={**os.environ, "OMP_NUM_THREADS": "1"})
