@@ -405,26 +405,31 @@ def _status_cell(ff: dict[str, Any]) -> str:
                      for s, label in STATUS_LABELS if s in by)
 
 
-def _tallies(by: dict[str, list[int]]) -> str:
-    """Per key of ``summarise``'s [found, with object, reported, empty] tallies: "key found/with (reported/empty)"."""
-    return ", ".join(f"{key} {f}/{n}" + (f" ({fp}/{e})" if e else "") for key, (f, n, fp, e) in sorted(by.items()))
+def _tallies(by: dict[str, list[int]], means: dict[str, float] | None = None) -> str:
+    """Per key of ``summarise``'s [found, with object, reported, empty] tallies: "key found/with (reported/empty)",
+    and the mean over found, where recorded: "key found/with, x.x mm (reported/empty)"."""
+    means = means or {}
+    return ", ".join(f"{key} {f}/{n}" + (f", {means[key]:.1f} mm" if key in means else "") + (f" ({fp}/{e})" if e else "")
+                     for key, (f, n, fp, e) in sorted(by.items()))
 
 
 def _camera_cell(ff: dict[str, Any]) -> str:
-    """Per frame size: found of the frames with the object, and reported of those without; - where not recorded."""
+    """Per frame size: found of the frames with the object (and the mean over found, where recorded), and reported
+    of those without; - where not recorded."""
     by = ff.get("by_camera")
-    return _tallies(by) if by else "-"
+    return _tallies(by, ff.get("mean_mm_found_by_camera")) if by else "-"
 
 
 def arena_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
     """Per object and single-frame split, seq's proposals + verifier without a background, found of the frames with the
     object and reported of those without, per arena kind."""
-    lines = ["| object | split | per arena kind: found of frames with the object (reported of empty frames) |", "|---|---|---|"]
+    lines = ["| object | split | per arena kind: found of frames with the object, mean over found (reported of empty frames) |",
+             "|---|---|---|"]
     for obj, res in all_res.items():
         for key, name in (("full_frames", "test_full"), ("held_out_mazes", "held-out mazes")):
-            by = res.get("seq", {}).get(key, {}).get("verified", {}).get("none", {}).get("by_arena")
-            if by:
-                lines.append(f"| {obj} | {name} | {_tallies(by)} |")
+            ff = res.get("seq", {}).get(key, {}).get("verified", {}).get("none", {})
+            if ff.get("by_arena"):
+                lines.append(f"| {obj} | {name} | {_tallies(ff['by_arena'], ff.get('mean_mm_found_by_arena'))} |")
     return lines
 
 
@@ -432,7 +437,7 @@ def full_frame_table(all_res: dict[str, dict[str, Any]], key: str) -> list[str]:
     """One row per object, method and background: found rate, false positives, mean over found frames
     beside the crop mean, their ratio (target <= 1.15 for seq) and the pipeline's FPS at batch 1."""
     lines = ["| object | method | crop mean (mm) | detection | background | found (of frames with the object) | "
-             "found by status (mean over found) | found by camera (reported of empty) | reported in empty frames | "
+             "found by status (mean over found) | found by camera, mean over found (reported of empty) | reported in empty frames | "
              "mean over found (mm) | / crop mean | the same frames at the true centre (mm) | pipeline FPS b=1 | "
              "its pose network alone b=1 (FPS) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]

@@ -81,7 +81,7 @@ def summarise(records: list[dict[str, Any]], cube_mm: float, min_confidence: flo
     by_status: dict[str, list[int]] = {}  # status -> [found, frames]: where the misses are
     by_camera: dict[str, list[int]] = {}  # frame size -> [found, frames with the object, reported, frames without]
     by_arena: dict[str, list[int]] = {}  # arena kind -> the same
-    status_errors: dict[str, list[float]] = {}
+    errors: dict[str, dict[str, list[float]]] = {"status": {}, "camera": {}, "arena": {}}  # errors over found, per key
     for r, rep in zip(records, reported, strict=True):
         for by, key in ((by_camera, r.get("camera", "?")), (by_arena, r.get("arena", "?"))):
             tally = by.setdefault(key, [0, 0, 0, 0])
@@ -92,7 +92,9 @@ def summarise(records: list[dict[str, Any]], cube_mm: float, min_confidence: flo
             tally[0] += rep
             tally[1] += 1
             if rep:
-                status_errors.setdefault(r.get("status", "ok"), []).append(r["error_mm"])
+                for what, default in (("status", "ok"), ("camera", "?"), ("arena", "?")):
+                    errors[what].setdefault(r.get(what, default), []).append(r["error_mm"])
+    means = {what: {k: float(np.mean(v)) for k, v in by.items()} for what, by in errors.items()}
     false_positives = sum(rep for r, rep in zip(records, reported, strict=True) if not r["present"])
     return {
         "frames_with_object": len(with_obj), "found": len(found), "found_rate": len(found) / max(len(with_obj), 1),
@@ -103,9 +105,11 @@ def summarise(records: list[dict[str, Any]], cube_mm: float, min_confidence: flo
         "false_positives": int(false_positives),
         "min_confidence": min_confidence,
         "by_status": by_status,
-        "mean_mm_found_by_status": {k: float(np.mean(v)) for k, v in status_errors.items()},
+        "mean_mm_found_by_status": means["status"],
         "by_camera": by_camera,
+        "mean_mm_found_by_camera": means["camera"],
         "by_arena": by_arena,
+        "mean_mm_found_by_arena": means["arena"],
         "pipeline_fps_batch1": len(records) / max(sum(r["seconds"] for r in records), 1e-9),
         "pipeline_ms_median": 1000 * float(np.median([r["seconds"] for r in records])) if records else None,
     }

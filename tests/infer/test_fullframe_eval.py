@@ -39,7 +39,10 @@ def test_found_by_camera_and_mean_by_status_are_counted_per_frame_size() -> None
     assert s["by_camera"] == {"640x480": [1, 1, 0, 1], "512x424": [2, 3, 1, 1]}
     assert s["by_arena"] == {"?": [3, 4, 1, 2]}  # records without an arena
     assert s["mean_mm_found_by_status"] == {"ok": 6.0, "touching": 30.0}
-    assert _camera_cell(s) == "512x424 2/3 (1/1), 640x480 1/1 (0/1)"
+    assert s["mean_mm_found_by_camera"] == {"640x480": 2.0, "512x424": 20.0}  # (10 + 30) / 2; the empty frame's report is no error
+    assert s["mean_mm_found_by_arena"] == {"?": 14.0}
+    assert _camera_cell(s) == "512x424 2/3, 20.0 mm (1/1), 640x480 1/1, 2.0 mm (0/1)"
+    assert _camera_cell({k: v for k, v in s.items() if k != "mean_mm_found_by_camera"}) == "512x424 2/3 (1/1), 640x480 1/1 (0/1)"
 
 
 class _SlowFirst:
@@ -71,6 +74,8 @@ def test_the_arena_table_lists_each_kind_of_a_split() -> None:
     by = {"home_cage": [7, 9, 1, 2], "open_square": [10, 10, 0, 0]}
     res = {"mouse": {"seq": {"full_frames": {"verified": {"none": {"by_arena": by}}}}}}
     assert arena_table(res)[2] == "| mouse | test_full | home_cage 7/9 (1/2), open_square 10/10 |"
+    res["mouse"]["seq"]["full_frames"]["verified"]["none"]["mean_mm_found_by_arena"] = {"home_cage": 14.77, "open_square": 5.85}
+    assert arena_table(res)[2] == "| mouse | test_full | home_cage 7/9, 14.8 mm (1/2), open_square 10/10, 5.8 mm |"
     assert len(arena_table({"fish": {"seq": {}}})) == 2  # figures measured before arenas were recorded: no rows
 
 
