@@ -1,4 +1,5 @@
-"""python -m infer eval --object mouse [--preset fast] | predict FRAME --run RUN [--fx --fy --cx --cy] | export RUN --onnx OUT
+"""python -m infer eval --object mouse [--preset fast] | predict FRAME --run RUN [--camera NAME | --intrinsics fx,fy,cx,cy]
+[--background EMPTY] | export RUN --onnx OUT
 | track RECORDING [RECORDING ...] --run RUN [--camera NAME | --intrinsics fx,fy,cx,cy] [--out DIR] [--jobs N]
 | recentre --run RUN --split FOLDER"""
 
@@ -40,11 +41,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     e.add_argument("--out", type=Path, default=Path("reports"))
     e.add_argument("--limit", type=int, help="evaluate only the first N test frames")
     p = sub.add_parser("predict", help="keypoints of one depth frame as JSON, and an overlay PNG")
-    p.add_argument("frame", type=Path)
+    p.add_argument("frame", type=Path, help="a depth frame in mm: 16-bit PNG or .npy")
     p.add_argument("--run", type=Path, required=True)
-    for k in ("fx", "fy", "cx", "cy"):
-        p.add_argument(f"--{k}", type=float)
-    p.add_argument("--overlay", type=Path)
+    cam = p.add_mutually_exclusive_group()
+    cam.add_argument("--camera", help="a camera preset by name (synth.cameras), e.g. kinect2 (default: the skeleton's camera)")
+    cam.add_argument("--intrinsics", help="fx,fy,cx,cy in pixels")
+    p.add_argument("--background", type=Path,
+                   help="the same view without the object: a frame, or a (T, H, W) .npy of frames (their per-pixel median)")
+    p.add_argument("--overlay", type=Path, help="the overlay PNG (default: FRAME.overlay.png)")
     x = sub.add_parser("export", help="ONNX export with the FK layer inside, checked with onnxruntime")
     x.add_argument("run", type=Path, nargs="?", help="run folder (or name it by --object, --method, --preset)")
     x.add_argument("--object", help="mouse, fish, hand or a URDF: the run runs/<name>/<method>-<preset>")
@@ -181,17 +185,20 @@ def _track_study(args: argparse.Namespace, kw: dict) -> int:
 def _predict(args: argparse.Namespace) -> int:
     from infer.estimator import PoseEstimator
     from synth.camera import Intrinsics, project
+    from synth.cameras import choose_intrinsics
     from synth.preview import depth_to_colour, draw_skeleton
 
-    est = PoseEstimator.load(args.run)
     depth = load_frame(args.frame)
+    if depth.ndim != 2:
+        raise ValueError(f"{args.frame}: shape {depth.shape}; expected one depth frame (H, W)")
+    est = PoseEstimator.load(args.run)
     cam = est.skel.sidecar.camera
-    vals = [getattr(args, k) if getattr(args, k) is not None else (getattr(cam, k) if cam else None) for k in ("fx", "fy", "cx", "cy")]
-    if any(v is None for v in vals):
-        raise ValueError("intrinsics: pass --fx --fy --cx --cy (this skeleton has no camera defaults)")
-    k = Intrinsics(*vals, depth.shape[1], depth.shape[0])
-    res = est.estimate(depth, k)
-    out = {"found": res.found, "reason": res.reason, "keypoints_mm": None if not res.found else
+    own = None if cam is None else Intrinsics(cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height)
+    k = choose_intrinsics(depth.shape, str(args.frame), args.camera, args.intrinsics, own, f"{est.skel.name}'s")
+    res = est.estimate(depth, k, background=None if args.background is None else load_background(args.background, depth.shape))
+    out = {"found": res.found, "reason": res.reason, "confidence": round(float(res.confidence), 4),
+           "center_mm": None if res.center is None else [round(float(v), 2) for v in res.center],
+           "keypoints_mm": None if not res.found else
            {n: [round(float(v), 2) for v in p] for n, p in zip(est.skel.keypoints, res.keypoints, strict=True)}}
     print(json.dumps(out, indent=1))
     if res.found:
@@ -201,6 +208,18 @@ def _predict(args: argparse.Namespace) -> int:
         cv2.imwrite(str(path), img)
         print(path, file=sys.stderr)
     return 0
+
+
+def load_background(path: Path, shape: tuple[int, int]) -> np.ndarray:
+    """The view without the object (H, W) mm: one frame as it is, a (T, H, W) stack its per-pixel median."""
+    from infer.detect import build_background
+
+    bg = load_frame(path)
+    if bg.ndim == 3:
+        bg = build_background(bg)
+    if bg.shape != tuple(shape):
+        raise ValueError(f"{path}: background of shape {bg.shape}; expected the frame's {tuple(shape)}")
+    return bg
 
 
 if __name__ == "__main__":

@@ -809,29 +809,9 @@ def _prefetch(chunks: Iterator, timer: Timer) -> Iterator:
 def resolve_intrinsics(rec: Recording, camera: str | None = None, intrinsics: str | None = None) -> Intrinsics:
     """``--intrinsics fx,fy,cx,cy`` over ``--camera NAME`` over the recording's own; a clear error
     when none is given or the camera's resolution is not the frames'."""
-    h, w = rec.shape
-    if intrinsics:
-        try:
-            fx, fy, cx, cy = (float(v) for v in intrinsics.split(","))
-        except ValueError:
-            raise ValueError(f"--intrinsics {intrinsics!r}: expected four numbers fx,fy,cx,cy in pixels") from None
-        k = Intrinsics(fx, fy, cx, cy, w, h)
-    elif camera:
-        from synth.cameras import camera as camera_model
+    from synth.cameras import choose_intrinsics
 
-        k = camera_model(camera).intrinsics
-        if (k.width, k.height) != (w, h):
-            raise ValueError(f"--camera {camera} is {k.width}x{k.height} but {rec.path} has {w}x{h} frames; "
-                             "pick the preset of that resolution or pass --intrinsics fx,fy,cx,cy")
-    elif rec.intrinsics is not None:
-        k = rec.intrinsics
-    else:
-        from synth.cameras import CAMERAS
-
-        raise ValueError(f"{rec.path}: no intrinsics in the recording; pass --camera NAME ({', '.join(sorted(CAMERAS))}) "
-                         "or --intrinsics fx,fy,cx,cy")
-    k.check(f"intrinsics for {rec.path}")
-    return k
+    return choose_intrinsics(rec.shape, str(rec.path), camera, intrinsics, rec.intrinsics, "the recording's")
 
 
 def session_name(recording: Path) -> str:

@@ -45,3 +45,29 @@ def camera(name: str) -> CameraModel:
     if name not in CAMERAS:
         raise ValueError(f"camera {name!r}: unknown; expected one of {', '.join(sorted(CAMERAS))}")
     return CAMERAS[name]
+
+
+def choose_intrinsics(shape: tuple[int, int], source: str, camera_name: str | None = None, intrinsics: str | None = None,
+                      own: Intrinsics | None = None, own_name: str = "its own") -> Intrinsics:
+    """The intrinsics of frames (H, W) from ``source``: ``intrinsics`` "fx,fy,cx,cy" over a camera
+    by name over ``own`` (the file's, or a skeleton's camera); an error naming the way out when none
+    fits the frames' size (a camera's intrinsics at another resolution would put every point wrong)."""
+    h, w = shape
+    if intrinsics:
+        try:
+            fx, fy, cx, cy = (float(v) for v in intrinsics.split(","))
+        except ValueError:
+            raise ValueError(f"--intrinsics {intrinsics!r}: expected four numbers fx,fy,cx,cy in pixels") from None
+        k = Intrinsics(fx, fy, cx, cy, w, h)
+    elif camera_name:
+        k = camera(camera_name).intrinsics
+        if (k.width, k.height) != (w, h):
+            raise ValueError(f"--camera {camera_name} is {k.width}x{k.height} but {source} has {w}x{h} frames; "
+                             "pick the preset of that resolution or pass --intrinsics fx,fy,cx,cy")
+    elif own is not None and (own.width, own.height) == (w, h):
+        k = own
+    else:
+        why = "no intrinsics" if own is None else f"{w}x{h} frames, but {own_name} camera is {own.width}x{own.height}"
+        raise ValueError(f"{source}: {why}; pass --camera NAME ({', '.join(sorted(CAMERAS))}) or --intrinsics fx,fy,cx,cy")
+    k.check(f"intrinsics for {source}")
+    return k

@@ -124,16 +124,44 @@ def test_predict_cli_reads_16bit_png(runs: Path, tiny_data: Path, tmp_path: Path
 
     from infer.__main__ import main
 
-    s = Split(tiny_data / "mouse" / "test_full")[0]
-    frame = tmp_path / "frame.png"
+    split = Split(tiny_data / "mouse" / "test_full")
+    s = split[0]
+    frame, run = tmp_path / "frame.png", str(runs / "mouse" / "para-tiny")
     cv2.imwrite(str(frame), s["full"])
-    assert main(["predict", str(frame), "--run", str(runs / "mouse" / "para-tiny")]) == 0
+    assert (s["full"].shape[1], s["full"].shape[0]) == (640, 480)  # the sidecar's camera: its intrinsics are the default
+    assert main(["predict", str(frame), "--run", run]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["found"] and list(out["keypoints_mm"]) == ["head", "neck", "back", "hip", "tail_base"]
-    assert (tmp_path / "frame.overlay.png").is_file()
+    truth = s["keypoints"].mean(0)
+    assert np.linalg.norm(np.array(list(out["keypoints_mm"].values())).mean(0) - truth) < 40.0  # mm, the rendered labels
+    assert 0.0 <= out["confidence"] <= 1.0 and (tmp_path / "frame.overlay.png").is_file()
     cv2.imwrite(str(tmp_path / "rgb.png"), np.zeros((8, 8, 3), np.uint8))
-    assert main(["predict", str(tmp_path / "rgb.png"), "--run", str(runs / "mouse" / "para-tiny")]) == 1
+    assert main(["predict", str(tmp_path / "rgb.png"), "--run", run]) == 1
     assert "expected a 16-bit depth PNG" in capsys.readouterr().err
+    assert main(["predict", str(frame), "--run", run, "--camera", "kinect2"]) == 1  # a camera of another resolution
+    assert "is 512x424 but" in capsys.readouterr().err
+
+
+def test_predict_cli_ignores_what_its_background_holds(runs: Path, tiny_data: Path, tmp_path: Path, capsys) -> None:
+    import json
+
+    from infer.__main__ import main
+
+    s = Split(tiny_data / "mouse" / "test_full")[0]  # found without a background (the test above)
+    empty, stack = tmp_path / "empty.npy", tmp_path / "empty_stack.npy"
+    np.save(empty, s["background"])
+    np.save(stack, np.stack([s["full"], s["background"], s["background"]]))  # the mouse in one of three: the median is the view
+    run = str(runs / "mouse" / "para-tiny")
+    np.save(tmp_path / "frame.npy", s["full"])
+    assert main(["predict", str(tmp_path / "frame.npy"), "--run", run, "--background", str(tmp_path / "frame.npy")]) == 0
+    assert not json.loads(capsys.readouterr().out)["found"]  # the mouse is in its own background: nothing moved
+    for bg in (empty, stack):
+        assert main(["predict", str(tmp_path / "frame.npy"), "--run", run, "--background", str(bg)]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert out["found"] and np.linalg.norm(np.array(out["center_mm"]) - s["keypoints"].mean(0)) < 40.0
+    np.save(tmp_path / "small.npy", s["background"][:100])
+    assert main(["predict", str(tmp_path / "frame.npy"), "--run", run, "--background", str(tmp_path / "small.npy")]) == 1
+    assert "expected the frame's (480, 640)" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("backend", ["onnxruntime", "torch"])
