@@ -23,6 +23,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -31,7 +32,19 @@ from torch import nn
 from torch.nn import functional as F
 
 import skeletons
-from skeletons.config import parse_overrides
+from skeletons.config import (
+    STRICT,
+    Bool,
+    Float,
+    Fraction,
+    NonNegativeFloat,
+    NonNegativeInt,
+    PositiveFloat,
+    PositiveInt,
+    load,
+    merge,
+    parse_overrides,
+)
 from synth.camera import Intrinsics, project
 from synth.shards import Split
 from train.loop import batch_indices, optimizer
@@ -47,31 +60,33 @@ DEPTH_RANGE_MM = (150.0, 4000.0)  # as infer.detect: nearer or farther is no dep
 class DetectorConfig:
     """Settings of a detector run (saved as its config.json; the run rebuilds itself from it)."""
 
+    __pydantic_config__ = STRICT
+
     object: str = "mouse"
-    cube_mm: float = 150.0  # the pose run's crop cube (the skeleton's sidecar)
-    view: str = "top"
-    cube_cells: float = 14.0  # cells the cube spans at z_ref_mm
-    z_ref_mm: float = 750.0  # the training frames' median object depth (set by train())
-    depth_clip: float = 8.0  # normalised depth is clipped to +-this (cube units)
-    width: int = 16  # channels of the stride-2 stage (half at stride 1, twice at stride 4)
-    sigma: float = 0.08  # heatmap Gaussian's sigma as a fraction of the cube's size on the grid
-    patch: int = 64  # training crops of the grid, cells, a multiple of 4 (inference: the whole grid)
-    steps: int = 2000
-    batch: int = 16
-    lr: float = 2e-3
-    weight_decay: float = 0.0
-    seed: int = 0
-    threshold: float = 0.5  # presence below this: absent (chosen on the validation split)
-    local: str = "farthest"  # the second input channel (grid_input): "farthest" or "closing"
-    shift: tuple[float, float] = (-0.1, 0.1)  # training: the first channel shifted by this much (cube units)
+    cube_mm: PositiveFloat = 150.0  # the pose run's crop cube (the skeleton's sidecar)
+    view: Literal["top", "front"] = "top"
+    cube_cells: PositiveFloat = 14.0  # cells the cube spans at z_ref_mm
+    z_ref_mm: PositiveFloat = 750.0  # the training frames' median object depth (set by train())
+    depth_clip: PositiveFloat = 8.0  # normalised depth is clipped to +-this (cube units)
+    width: PositiveInt = 16  # channels of the stride-2 stage (half at stride 1, twice at stride 4)
+    sigma: PositiveFloat = 0.08  # heatmap Gaussian's sigma as a fraction of the cube's size on the grid
+    patch: PositiveInt = 64  # training crops of the grid, cells, a multiple of 4 (inference: the whole grid)
+    steps: NonNegativeInt = 2000
+    batch: PositiveInt = 16
+    lr: PositiveFloat = 2e-3
+    weight_decay: NonNegativeFloat = 0.0
+    seed: NonNegativeInt = 0
+    threshold: Fraction = 0.5  # presence below this: absent (chosen on the validation split)
+    local: Literal["farthest", "closing"] = "farthest"  # the second input channel (grid_input): "farthest" or "closing"
+    shift: tuple[Float, Float] = (-0.1, 0.1)  # training: the first channel shifted by this much (cube units)
     # a fourth output, the centre's depth, in place of the depth map's under the peak (infer.centre_detector): the fish's
     # strongest peaks lay over 0.3 cubes off in depth in 36% of test_full frames with it read from the map (the tank's
     # bottom beside a thin body), 6% with the head; the hand's 12% -> 34% (its nearest surface is the hand), the mouse's
     # 5% -> 9%. Off by default.
-    depth_head: bool = False
+    depth_head: Bool = False
     # copies trained alike from seeds seed, seed + 1, ..., their outputs averaged: two trainings of one mouse detector on the
     # same frames found 71 and 76 of test_full's 86 frames with the object (the same verifier), the pair of them 79
-    members: int = 1
+    members: PositiveInt = 1
 
     def __post_init__(self) -> None:
         if self.members < 1:
@@ -94,18 +109,13 @@ class DetectorConfig:
 
 
 def config_for(obj: str, overrides: Sequence[str] = ()) -> DetectorConfig:
-    """Defaults from the skeleton's sidecar (cube, view) <- ``key=value`` overrides (unknown keys: error)."""
+    """Defaults from the skeleton's sidecar (cube, view) <- ``key=value`` overrides, checked by the strict
+    loader (:mod:`skeletons.config`: unknown keys and mistyped values are one-line errors)."""
     from synth.settings import settings_for
 
     s = settings_for(skeletons.load(obj))
     raw = {"object": obj, "cube_mm": float(s.cube_mm), "view": s.camera.view}
-    fields = {f.name: f.type for f in dataclasses.fields(DetectorConfig)}
-    for key, value in parse_overrides(list(overrides)).items():
-        if key not in fields:
-            raise ValueError(f"detector setting {key!r}: unknown; expected one of {', '.join(fields)}")
-        default = getattr(DetectorConfig(), key)
-        raw[key] = tuple(float(v) for v in value) if isinstance(default, tuple) else type(default)(value)
-    return DetectorConfig(**raw)
+    return load(DetectorConfig, merge(raw, parse_overrides(list(overrides))), f"{obj} detector settings")
 
 
 # --- the grid -----------------------------------------------------------------------------------

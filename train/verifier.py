@@ -28,13 +28,14 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
 
-from skeletons.config import parse_overrides
+from skeletons.config import STRICT, Fraction, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt, load, merge, parse_overrides
 from synth.camera import Intrinsics
 from synth.shards import Split
 from train.loop import batch_indices, optimizer
@@ -49,29 +50,31 @@ NAME = "verifier-fast"  # the run folder's name, beside the pose run (runs/<obje
 class VerifierConfig:
     """Settings of a verifier run (saved as its config.json; the run rebuilds itself from it)."""
 
+    __pydantic_config__ = STRICT
+
     object: str = "mouse"
-    cube_mm: float = 150.0  # the pose run's crop cube
-    view: str = "top"
-    px: int = 32  # pixels across each of the two crops
-    context: float = 2.5  # the second crop's cube, in cubes
-    width: int = 16  # channels of the first stage (doubled at each of the next two)
-    pos_frac: float = 0.2  # a refined proposal this near the true centroid (cubes) is the object
-    neg_frac: float = 0.4  # ... this far or farther is not
-    top: int = 5  # heatmap peaks proposed per frame
-    jitter: float = 0.08  # the true centroid's extra positives: jittered by this (cubes, sd)
-    void: float = 0.0  # training: chance that the context shows a drop-off or a narrow arm (see void_edges)
-    steps: int = 3000
-    batch: int = 64
-    lr: float = 2e-3
-    weight_decay: float = 1e-4
-    seed: int = 0
-    threshold: float = 0.5  # the likeliest proposal below this: absent (chosen on validation)
-    threshold_agreed: float = 0.5  # ... when both detectors proposed it
+    cube_mm: PositiveFloat = 150.0  # the pose run's crop cube
+    view: Literal["top", "front"] = "top"
+    px: PositiveInt = 32  # pixels across each of the two crops
+    context: PositiveFloat = 2.5  # the second crop's cube, in cubes
+    width: PositiveInt = 16  # channels of the first stage (doubled at each of the next two)
+    pos_frac: PositiveFloat = 0.2  # a refined proposal this near the true centroid (cubes) is the object
+    neg_frac: PositiveFloat = 0.4  # ... this far or farther is not
+    top: PositiveInt = 5  # heatmap peaks proposed per frame
+    jitter: NonNegativeFloat = 0.08  # the true centroid's extra positives: jittered by this (cubes, sd)
+    void: Fraction = 0.0  # training: chance that the context shows a drop-off or a narrow arm (see void_edges)
+    steps: NonNegativeInt = 3000
+    batch: PositiveInt = 64
+    lr: PositiveFloat = 2e-3
+    weight_decay: NonNegativeFloat = 1e-4
+    seed: NonNegativeInt = 0
+    threshold: Fraction = 0.5  # the likeliest proposal below this: absent (chosen on validation)
+    threshold_agreed: Fraction = 0.5  # ... when both detectors proposed it
     # copies trained alike from seeds seed, seed + 1, ..., their probabilities averaged (train.members): each training scores
     # other empty frames high (the mouse's detect_val: the likeliest empty frame's proposal 0.958 and 0.999 from two seeds,
     # 0.844 from their pair). The threshold is lower and more frames are found; whether fewer empty frames are reported is
     # the object's (bench.fullframe.VERIFIER_ARGS: the hand's pair found 15 more of detect_val's 489 and reported as many)
-    members: int = 1
+    members: PositiveInt = 1
 
     def __post_init__(self) -> None:
         if self.members < 1:
@@ -79,14 +82,10 @@ class VerifierConfig:
 
 
 def config_for(obj: str, cube_mm: float, view: str, overrides: Sequence[str] = ()) -> VerifierConfig:
-    """Defaults for an object's cube and view <- ``key=value`` overrides (unknown keys: error)."""
-    raw: dict = {"object": obj, "cube_mm": float(cube_mm), "view": view}
-    fields = {f.name for f in dataclasses.fields(VerifierConfig)}
-    for key, value in parse_overrides(list(overrides)).items():
-        if key not in fields:
-            raise ValueError(f"verifier setting {key!r}: unknown; expected one of {', '.join(sorted(fields))}")
-        raw[key] = type(getattr(VerifierConfig(), key))(value)
-    return VerifierConfig(**raw)
+    """Defaults for an object's cube and view <- ``key=value`` overrides, checked by the strict loader
+    (:mod:`skeletons.config`: unknown keys and mistyped values are one-line errors)."""
+    raw = {"object": obj, "cube_mm": float(cube_mm), "view": view}
+    return load(VerifierConfig, merge(raw, parse_overrides(list(overrides))), f"{obj} verifier settings")
 
 
 def verifier_input(depth_mm: np.ndarray, k: Intrinsics, center: np.ndarray, cfg: VerifierConfig) -> np.ndarray:

@@ -75,3 +75,48 @@ def test_seq_refuses_torchrun_before_reading_data(monkeypatch, tmp_path, capsys)
     monkeypatch.setenv("WORLD_SIZE", "2")
     code = train_main(["--object", "mouse", "--method", "seq", "--preset", "tiny", f"data={tmp_path}/none", "--quiet"])
     assert code == 1 and "not under torchrun (WORLD_SIZE=2)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("override,message", [
+    ("members=1.7", "detector settings: members=1.7: expected an integer"),  # the old parser truncated it to 1
+    ("depth_head=2", "detector settings: depth_head=2: expected true or false"),  # ... and took it for true
+    ("width=abc", "detector settings: width='abc': expected an integer"),
+    ("local=far", "detector settings: local='far': expected 'farthest' or 'closing'"),
+    ("threshold=2", "detector settings: threshold=2: expected a value less than or equal to 1"),
+    ("shift=[0.1]", "detector settings: shift=[0.1]: expected"),
+    ("widht=24", "unknown key 'widht'; expected one of ['object'"),
+])
+def test_detector_settings_go_through_the_strict_loader(override: str, message: str) -> None:
+    from train.detector import config_for
+
+    with pytest.raises(ConfigError) as err:
+        config_for("mouse", [override])
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("override,message", [
+    ("members=2.5", "verifier settings: members=2.5: expected an integer"),
+    ("void=1.5", "verifier settings: void=1.5: expected a value less than or equal to 1"),
+    ("view=side", "verifier settings: view='side': expected 'top' or 'front'"),
+    ("stpes=100", "unknown key 'stpes'; expected one of ['object'"),
+])
+def test_verifier_settings_go_through_the_strict_loader(override: str, message: str) -> None:
+    from train.verifier import config_for
+
+    with pytest.raises(ConfigError) as err:
+        config_for("mouse", 150.0, "top", [override])
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_detector_and_verifier_settings_keep_their_types() -> None:
+    from train.detector import DetectorConfig
+    from train.detector import config_for as detector_config
+    from train.verifier import VerifierConfig
+    from train.verifier import config_for as verifier_config
+
+    det = detector_config("fish", ["depth_head=true", "shift=[-0.2, 0.2]", "members=2", "lr=1"])
+    assert (det.depth_head, det.shift, det.members, det.lr, det.view) == (True, (-0.2, 0.2), 2, 1.0, "top")
+    assert detector_config("mouse") == DetectorConfig(object="mouse", cube_mm=detector_config("mouse").cube_mm, view="top")
+    ver = verifier_config("hand", 300.0, "front", ["members=2", "width=24", "steps=5000"])
+    assert (ver.members, ver.width, ver.steps) == (2, 24, 5000)
+    assert verifier_config("mouse", 150.0, "top") == VerifierConfig(object="mouse", cube_mm=150.0, view="top")
