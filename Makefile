@@ -45,22 +45,23 @@ eval: $(STAMP)
 
 # Single-frame detection that says "absent" (built-in objects): full frames with and without the object,
 # the learned centre detector, then the verifier of its proposals for the object's para run; the estimator
-# (infer, track) finds both beside the run. About 15 minutes for the mouse on 2 cores. DETECT_ARGS: detector
-# settings, as bench-fullframe's (DETECT_ARGS=members=2 for the mouse, DETECT_ARGS=depth_head=true for the fish);
-# VERIFIER_ARGS: the verifier's (VERIFIER_ARGS=members=2 for the hand: two networks, their probabilities averaged).
+# (infer, track) finds both beside the run. About 15 minutes for the mouse on 2 cores. Each object's detector
+# and verifier settings are its section of train/detection.yaml, as bench-fullframe trains them;
+# DETECT_ARGS and VERIFIER_ARGS (key=value) go on top, VERIFIER_STEPS sets the verifier's steps.
 DETECT_FRAMES ?= 2000
+DETECT_VAL ?= 900
 DETECT_STEPS ?= 6000
 DETECT_ARGS ?=
-VERIFIER_STEPS ?= 2000
+VERIFIER_STEPS ?=
 VERIFIER_ARGS ?=
 detection: $(STAMP)
 	@test -z "$(URDF)" || { echo "make detection: built-in objects only (OBJECT=mouse, fish or hand)"; exit 2; }; \
 	test -f runs/$(OBJECT)/para-fast/meta.json || { echo "make detection: no runs/$(OBJECT)/para-fast; train it first (make train METHOD=para)"; exit 2; }; \
-	for split in detect_train detect_val; do n=$(DETECT_FRAMES); test $$split = detect_val && n=$$(( $(DETECT_FRAMES) / 6 + 1 )); \
+	for split in detect_train detect_val; do n=$(DETECT_FRAMES); test $$split = detect_val && n=$(DETECT_VAL); \
 	  $(PY) -m synth --object $(OBJECT) --split $$split --n $$n --out data/$(OBJECT)/$$split --workers $(WORKERS) --quiet \
 	    full_frame=true frames.absent=0.2 frames.partial=0.1 shard_size=50 || exit 1; done; \
 	$(PY) -m train.detector --object $(OBJECT) --data data --runs runs --steps $(DETECT_STEPS) --quiet $(DETECT_ARGS) && \
-	$(PY) -m train.verifier --run runs/$(OBJECT)/para-fast --detector runs/$(OBJECT)/detector-fast --data data --steps $(VERIFIER_STEPS) --quiet $(VERIFIER_ARGS) && \
+	$(PY) -m train.verifier --run runs/$(OBJECT)/para-fast --detector runs/$(OBJECT)/detector-fast --data data $(if $(VERIFIER_STEPS),--steps $(VERIFIER_STEPS)) --quiet $(VERIFIER_ARGS) && \
 	for m in para seq; do test ! -f runs/$(OBJECT)/$$m-fast/meta.json || \
 	  $(PY) -m infer recentre --run runs/$(OBJECT)/$$m-fast --split data/$(OBJECT)/detect_val || exit 1; done
 

@@ -66,13 +66,14 @@ DETECT_FRAMES = {"mouse": (2000, 900, 11), "fish": (1500, 600, 21), "hand": (150
 # crop centre as well as to the true centroid (619 against 636, every proposal kept); the pair trained with void=0.5
 # (test_full 311 found, 0 reported; the held-out mazes 100 of 365 against the pair's 67, at a threshold of 0.996 that one
 # of 800 empty frames rendered apart came within 0.002 of)
-VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"], "fish": ["--steps", "2000"], "hand": ["--steps", "2000", "members=2"]}
+# The verifier settings above (the mouse 5000 steps at width 24, the fish 2000, the hand 2000 as a pair) and the
+# detector settings below are each object's section of train/detection.yaml, which make detection trains with too.
 # the fish's detector predicts the centre's depth (train.detector.DetectorConfig.depth_head): on the same data and pose runs,
 # test_full found 84 -> 82 of 87, reported in empty frames 1 -> 0 of 13, wrong objects 3 -> 0, mean over found 6.17 -> 3.41 mm;
 # detect_val 147 -> 145 of 151, 2 -> 0 of 49; the sequences 116 -> 117 of 118 without a background, 116 -> 112 with it.
 # The hand's was worse (test_full 77 -> 67 of 90), the mouse's mixed (test_full 76 -> 77 of 86, detect_val 205 -> 208 of 232,
 # the sequences 83 -> 74 of 93, the held-out mazes 26 -> 28 of 87): not used there. The mouse's again on today's data, as
-# its pair (members=2 depth_head=true, its verifier trained on its proposals as VERIFIER_ARGS says; seq, no background,
+# its pair (members=2 depth_head=true, its verifier trained on its proposals as detection.yaml says; seq, no background,
 # through the whole pipeline): detect_val found 632 -> 620 of 706, reported 0 -> 1 of 194, mean 7.49 -> 6.88 mm; test_full
 # 313 -> 310 of 359, 0 -> 0 of 41, mean over found 8.38 -> 6.21 mm, wrong objects 2 -> 0; the sequences 117 -> 117 of
 # 117; the held-out mazes 34 -> 96 of 365 (mean 11.43 -> 10.97). Fewer frames found on both in-distribution splits, and the
@@ -82,7 +83,6 @@ VERIFIER_ARGS = {"mouse": ["--steps", "5000", "width=24"], "fish": ["--steps", "
 # 93; the held-out mazes 20, 20 -> 20 of 87; 0 empty frames reported by any). The fish's pair was no better (82, 83 -> 82 of
 # 87; the sequences 118, 116 -> 117 of 118), nor the hand's (78, 76 -> 77 of 90, and 1 of 10 empty frames reported against 0;
 # the sequences 97 of 97 by all three), so they keep one network.
-DETECTOR_ARGS = {"fish": ["depth_head=true"], "mouse": ["members=2"]}
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
 VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures on a new machine "
                  "(each step's commit is in `results/fullframe/steps.json`: every object's steps in one `--no-measure` invocation; "
@@ -138,10 +138,9 @@ def detection_steps(obj: str, data: Path, runs: Path, workers: int, kinds: list[
                                             "frames.absent=0.2", "frames.partial=0.1", "shard_size=50", *kinds])
              for i, (split, n) in enumerate((("detect_train", n_train), ("detect_val", n_val)))]
     steps.append(Step(f"{obj}: train detector", ["-m", "train.detector", "--object", obj, "--data", str(data), "--runs", str(runs),
-                                                 "--steps", "6000", "--quiet", *DETECTOR_ARGS.get(obj, [])]))
+                                                 "--steps", "6000", "--quiet"]))
     steps.append(Step(f"{obj}: train verifier", ["-m", "train.verifier", "--run", str(runs / obj / "para-fast"), "--detector",
-                                                 str(runs / obj / "detector-fast"), "--data", str(data), "--quiet",
-                                                 *VERIFIER_ARGS.get(obj, ["--steps", "2000"])]))
+                                                 str(runs / obj / "detector-fast"), "--data", str(data), "--quiet"]))
     steps += [Step(f"{obj}: choose {m}'s re-centring", ["-m", "infer", "recentre", "--run", str(runs / obj / f"{m}-fast"),
                                                          "--split", str(data / obj / "detect_val")]) for m in ("para", "seq")]
     return steps

@@ -204,3 +204,14 @@ def resolve(obj: str, method: str, preset: str = "fast", overrides: list[str] | 
 def from_dict(raw: dict[str, Any], where: str) -> TrainConfig:
     """A config saved with a run (config.json)."""
     return load(TrainConfig, raw, where)
+
+
+def detection_defaults(obj: str, part: str) -> dict[str, Any]:
+    """The ``part`` ("detector" or "verifier") settings of ``obj``'s section of ``train/detection.yaml``:
+    what make detection and bench-fullframe train with ({} for a skeleton without a section)."""
+    path = Path(__file__).resolve().parent / "detection.yaml"
+    table = yaml.safe_load(path.read_text()) or {}
+    section = table.get(obj) or {}
+    if not isinstance(section, dict) or not isinstance(section.get(part, {}), dict):
+        raise ConfigError(f"{path}: {obj}.{part}: expected a mapping of settings")
+    return dict(section.get(part) or {})

@@ -109,12 +109,14 @@ class DetectorConfig:
 
 
 def config_for(obj: str, overrides: Sequence[str] = ()) -> DetectorConfig:
-    """Defaults from the skeleton's sidecar (cube, view) <- ``key=value`` overrides, checked by the strict
+    """Defaults from the skeleton's sidecar (cube, view) <- the object's section of ``detection.yaml``
+    (:func:`train.config.detection_defaults`) <- ``key=value`` overrides, checked by the strict
     loader (:mod:`skeletons.config`: unknown keys and mistyped values are one-line errors)."""
     from synth.settings import settings_for
+    from train.config import detection_defaults
 
     s = settings_for(skeletons.load(obj))
-    raw = {"object": obj, "cube_mm": float(s.cube_mm), "view": s.camera.view}
+    raw = merge({"object": obj, "cube_mm": float(s.cube_mm), "view": s.camera.view}, detection_defaults(obj, "detector"))
     return load(DetectorConfig, merge(raw, parse_overrides(list(overrides))), f"{obj} detector settings")
 
 

@@ -82,9 +82,12 @@ class VerifierConfig:
 
 
 def config_for(obj: str, cube_mm: float, view: str, overrides: Sequence[str] = ()) -> VerifierConfig:
-    """Defaults for an object's cube and view <- ``key=value`` overrides, checked by the strict loader
+    """Defaults for an object's cube and view <- its section of ``detection.yaml`` <- ``key=value``
+    overrides, checked by the strict loader
     (:mod:`skeletons.config`: unknown keys and mistyped values are one-line errors)."""
-    raw = {"object": obj, "cube_mm": float(cube_mm), "view": view}
+    from train.config import detection_defaults
+
+    raw = merge({"object": obj, "cube_mm": float(cube_mm), "view": view}, detection_defaults(obj, "verifier"))
     return load(VerifierConfig, merge(raw, parse_overrides(list(overrides))), f"{obj} verifier settings")
 
 

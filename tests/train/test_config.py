@@ -109,14 +109,36 @@ def test_verifier_settings_go_through_the_strict_loader(override: str, message: 
 
 
 def test_detector_and_verifier_settings_keep_their_types() -> None:
+    from train.detector import config_for as detector_config
+    from train.verifier import config_for as verifier_config
+
+    det = detector_config("fish", ["shift=[-0.2, 0.2]", "members=2", "lr=1"])
+    assert (det.depth_head, det.shift, det.members, det.lr, det.view) == (True, (-0.2, 0.2), 2, 1.0, "top")
+    ver = verifier_config("hand", 300.0, "front", ["width=24", "steps=5000"])
+    assert (ver.members, ver.width, ver.steps) == (2, 24, 5000)
+
+
+def test_each_objects_detection_settings_come_from_detection_yaml() -> None:
+    """The file's sections, read with yaml on their own, are what the configs hold; overrides go on top; a custom
+    skeleton takes the dataclasses' defaults."""
+    from pathlib import Path
+
+    import yaml
+
+    import train
     from train.detector import DetectorConfig
     from train.detector import config_for as detector_config
     from train.verifier import VerifierConfig
     from train.verifier import config_for as verifier_config
 
-    det = detector_config("fish", ["depth_head=true", "shift=[-0.2, 0.2]", "members=2", "lr=1"])
-    assert (det.depth_head, det.shift, det.members, det.lr, det.view) == (True, (-0.2, 0.2), 2, 1.0, "top")
-    assert detector_config("mouse") == DetectorConfig(object="mouse", cube_mm=detector_config("mouse").cube_mm, view="top")
-    ver = verifier_config("hand", 300.0, "front", ["members=2", "width=24", "steps=5000"])
-    assert (ver.members, ver.width, ver.steps) == (2, 24, 5000)
-    assert verifier_config("mouse", 150.0, "top") == VerifierConfig(object="mouse", cube_mm=150.0, view="top")
+    table = yaml.safe_load((Path(train.__file__).parent / "detection.yaml").read_text())
+    for obj in ("mouse", "fish", "hand"):
+        det, ver = detector_config(obj), verifier_config(obj, 100.0, "top")
+        for key, value in (table[obj].get("detector") or {}).items():
+            assert getattr(det, key) == value, (obj, key)
+        for key, value in (table[obj].get("verifier") or {}).items():
+            assert getattr(ver, key) == value, (obj, key)
+    assert detector_config("mouse").members == 2 and detector_config("mouse", ["members=1"]).members == 1
+    assert verifier_config("mouse", 150.0, "top").steps == 5000 and verifier_config("mouse", 150.0, "top", ["steps=10"]).steps == 10
+    assert verifier_config("gripper_arm", 150.0, "front") == VerifierConfig(object="gripper_arm", cube_mm=150.0, view="front")
+    assert DetectorConfig().members == 1 and VerifierConfig().steps == 3000  # the dataclasses keep their own defaults
