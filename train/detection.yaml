@@ -1,6 +1,6 @@
 # The learned centre detector and its verifier per built-in object: the settings make detection and
 # make bench-fullframe train with (key=value overrides go on top; a skeleton without a section takes the
-# dataclasses' defaults). Why each, with the figures: bench/fullframe.py beside DETECTOR_ARGS' old place, RESULTS.md.
+# dataclasses' defaults). Why each, with the figures: the comments above bench/fullframe.py's detection_steps, RESULTS.md.
 mouse:
   # two detectors trained alike, averaged: behind one verifier two single trainings found 71 and 76 of test_full's
   # 86 frames with the object, the pair 79

@@ -47,6 +47,7 @@ from skeletons.config import (
 )
 from synth.camera import Intrinsics, project
 from synth.shards import Split
+from train.config import detection_defaults
 from train.loop import batch_indices, optimizer
 from train.members import combined
 from train.run import CONFIG, METRICS, RunError, load_network_run, save_json, save_weights
@@ -113,7 +114,6 @@ def config_for(obj: str, overrides: Sequence[str] = ()) -> DetectorConfig:
     (:func:`train.config.detection_defaults`) <- ``key=value`` overrides, checked by the strict
     loader (:mod:`skeletons.config`: unknown keys and mistyped values are one-line errors)."""
     from synth.settings import settings_for
-    from train.config import detection_defaults
 
     s = settings_for(skeletons.load(obj))
     raw = merge({"object": obj, "cube_mm": float(s.cube_mm), "view": s.camera.view}, detection_defaults(obj, "detector"))

@@ -38,6 +38,7 @@ from torch.nn import functional as F
 from skeletons.config import STRICT, Fraction, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt, load, merge, parse_overrides
 from synth.camera import Intrinsics
 from synth.shards import Split
+from train.config import detection_defaults
 from train.loop import batch_indices, optimizer
 from train.members import combined
 from train.preprocess import crop_normalized
@@ -83,10 +84,8 @@ class VerifierConfig:
 
 def config_for(obj: str, cube_mm: float, view: str, overrides: Sequence[str] = ()) -> VerifierConfig:
     """Defaults for an object's cube and view <- its section of ``detection.yaml`` <- ``key=value``
-    overrides, checked by the strict loader
-    (:mod:`skeletons.config`: unknown keys and mistyped values are one-line errors)."""
-    from train.config import detection_defaults
-
+    overrides, checked by the strict loader (:mod:`skeletons.config`: unknown keys and mistyped values
+    are one-line errors)."""
     raw = merge({"object": obj, "cube_mm": float(cube_mm), "view": view}, detection_defaults(obj, "verifier"))
     return load(VerifierConfig, merge(raw, parse_overrides(list(overrides))), f"{obj} verifier settings")
 
