@@ -15,6 +15,7 @@ import shutil
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -96,20 +97,34 @@ def _rival_worker(args: tuple[str, int, int]) -> float:
         for node, v in zip(nodes, vis, strict=True):
             pose = sc["links"][v.link] @ v.local
             pose[:3, :3] /= np.linalg.norm(pose[:3, :3], axis=0)
-            scene.set_pose(node, GL_FROM_CV @ pose)
+            scene.set_pose(node, pose)  # the camera frame is the world's, as the backgrounds' (the camera: GL_FROM_CV)
         for j, b in enumerate(backgrounds):
             if b is not None:
                 b.mesh.is_visible = j == i % len(scenes)
         k = sc["k"]
         cam.fx, cam.fy, cam.cx, cam.cy = k.fx, k.fy, k.cx + 0.5, k.cy + 0.5
-        r.render(scene, flags=pyrender.RenderFlags.DEPTH_ONLY)
+        return r.render(scene, flags=pyrender.RenderFlags.DEPTH_ONLY)
 
     for i in range(2 * len(scenes)):  # uploads and warm-up
         frame(i)
+    check_draws_object(scene, backgrounds, lambda: frame(0))
     t0 = time.perf_counter()
     for i in range(n):
         frame(i)
     return n / (time.perf_counter() - t0)
+
+
+def check_draws_object(scene, backgrounds: list, draw: Callable[[], np.ndarray]) -> None:
+    """Raise unless a frame drawn with every background hidden holds the object: until 2026-12-24 the
+    rival's object nodes stood behind its camera, so it drew the arenas alone."""
+    shown = [b.mesh.is_visible for b in backgrounds if b is not None]
+    for b in backgrounds:
+        if b is not None:
+            b.mesh.is_visible = False
+    if not (draw() > 0).any():
+        raise RuntimeError("bench.synth rival: the object is not in its camera's view")
+    for b, on in zip([b for b in backgrounds if b is not None], shown, strict=True):
+        b.mesh.is_visible = on
 
 
 def rival(obj: str, n: int, workers: int) -> float:
