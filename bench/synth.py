@@ -117,14 +117,16 @@ def _rival_worker(args: tuple[str, int, int]) -> float:
 def check_draws_object(scene, backgrounds: list, draw: Callable[[], np.ndarray]) -> None:
     """Raise unless a frame drawn with every background hidden holds the object: until 2026-12-24 the
     rival's object nodes stood behind its camera, so it drew the arenas alone."""
-    shown = [b.mesh.is_visible for b in backgrounds if b is not None]
-    for b in backgrounds:
-        if b is not None:
-            b.mesh.is_visible = False
-    if not (draw() > 0).any():
-        raise RuntimeError("bench.synth rival: the object is not in its camera's view")
-    for b, on in zip([b for b in backgrounds if b is not None], shown, strict=True):
-        b.mesh.is_visible = on
+    nodes = [b for b in backgrounds if b is not None]
+    shown = [b.mesh.is_visible for b in nodes]
+    for b in nodes:
+        b.mesh.is_visible = False
+    try:
+        if not (draw() > 0).any():
+            raise RuntimeError("bench.synth rival: the object is not in its camera's view")
+    finally:
+        for b, on in zip(nodes, shown, strict=True):
+            b.mesh.is_visible = on
 
 
 def rival(obj: str, n: int, workers: int) -> float:
