@@ -15,7 +15,6 @@ import shutil
 import statistics
 import tempfile
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -92,7 +91,7 @@ def _rival_worker(args: tuple[str, int, int]) -> float:
     scene.add(cam, pose=GL_FROM_CV)
     r = renderer(k0.width, k0.height)
 
-    def frame(i: int) -> None:
+    def frame(i: int, arenas: bool = True) -> np.ndarray:
         sc = scenes[i % len(scenes)]
         for node, v in zip(nodes, vis, strict=True):
             pose = sc["links"][v.link] @ v.local
@@ -100,33 +99,25 @@ def _rival_worker(args: tuple[str, int, int]) -> float:
             scene.set_pose(node, pose)  # the camera frame is the world's, as the backgrounds' (the camera: GL_FROM_CV)
         for j, b in enumerate(backgrounds):
             if b is not None:
-                b.mesh.is_visible = j == i % len(scenes)
+                b.mesh.is_visible = arenas and j == i % len(scenes)
         k = sc["k"]
         cam.fx, cam.fy, cam.cx, cam.cy = k.fx, k.fy, k.cx + 0.5, k.cy + 0.5
         return r.render(scene, flags=pyrender.RenderFlags.DEPTH_ONLY)
 
     for i in range(2 * len(scenes)):  # uploads and warm-up
         frame(i)
-    check_draws_object(scene, backgrounds, lambda: frame(0))
+    check_draws_object(frame(0, arenas=False))
     t0 = time.perf_counter()
     for i in range(n):
         frame(i)
     return n / (time.perf_counter() - t0)
 
 
-def check_draws_object(scene, backgrounds: list, draw: Callable[[], np.ndarray]) -> None:
-    """Raise unless a frame drawn with every background hidden holds the object: until 2026-12-24 the
+def check_draws_object(depth: np.ndarray) -> None:
+    """Raise unless the rival's frame drawn without its arenas holds the object: until 2026-12-24 the
     rival's object nodes stood behind its camera, so it drew the arenas alone."""
-    nodes = [b for b in backgrounds if b is not None]
-    shown = [b.mesh.is_visible for b in nodes]
-    for b in nodes:
-        b.mesh.is_visible = False
-    try:
-        if not (draw() > 0).any():
-            raise RuntimeError("bench.synth rival: the object is not in its camera's view")
-    finally:
-        for b, on in zip(nodes, shown, strict=True):
-            b.mesh.is_visible = on
+    if not (depth > 0).any():
+        raise RuntimeError("bench.synth rival: the object is not in its camera's view")
 
 
 def rival(obj: str, n: int, workers: int) -> float:
