@@ -349,12 +349,18 @@ class SampleMaker:
         return box, crop_intrinsics(f.sensor.k, box, self.s.crop_px)
 
     def render(self, frames: list[Frame], full: bool) -> list[dict[str, np.ndarray]]:
-        """Clean crop (and full frame) depth and object masks of each frame, in one batch.
-        ``roi_render=false`` (the naive path, for benchmarks): the full frame only, cropped here."""
+        """Clean crop (and full frame) depth and object masks of each frame, in one batch; with ``full``, also
+        the object's pixel count drawn alone (:meth:`alone_px`). ``roi_render=false`` (the naive path, for
+        benchmarks): the full frame only, cropped here."""
         empty = full and self.s.frames.background
         if not self.s.roi_render:
-            return [self._naive(f, r) for f, r in zip(frames, self._views(frames, crop=False, empty=empty), strict=True)]
-        return self._views(frames, crop=True, full=full, empty=empty)
+            out = [self._naive(f, r) for f, r in zip(frames, self._views(frames, crop=False, empty=empty), strict=True)]
+        else:
+            out = self._views(frames, crop=True, full=full, empty=empty)
+        if full:  # how much of the object the scene hides: the object alone, a batch of its own (see _views)
+            for r, px in zip(out, self.alone_px(frames), strict=True):
+                r["alone_px"] = px
+        return out
 
     def _naive(self, f: Frame, r: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         box, _ = self.crop_of(f)
@@ -384,6 +390,16 @@ class SampleMaker:
             for r, (depth, _) in zip(result, drawn, strict=True):
                 r["empty"] = depth
         return result
+
+    def alone_px(self, frames: list[Frame]) -> list[int]:
+        """Per frame the object's pixels in its full frame with nothing else drawn (0 without the object)."""
+        drawn = [i for i, f in enumerate(frames) if f.vertices is not None]
+        geos = [self.scene.geometry(frames[i].vertices, {}, frames[i].sensor.k) for i in drawn]
+        masks = self.scene.render_many(geos, [(j, frames[i].sensor.k, NEAR, FAR) for j, i in enumerate(drawn)]) if drawn else []
+        out = [0] * len(frames)
+        for i, (_, mask) in zip(drawn, masks, strict=True):
+            out[i] = int(mask.sum())
+        return out
 
     def visibility(self, depth: np.ndarray, uv: np.ndarray, z: np.ndarray) -> np.ndarray:
         """A keypoint is visible when no rendered surface lies more than ``visible_tol_mm`` in front
@@ -453,7 +469,8 @@ class SampleMaker:
             if f.water is not None:
                 full[water_dropout(full, k, f.water[0], f.water[1], 1.0)] = 0
             out["full"] = to_mm16(full)
-            out["object_px"] = np.int32(r["full_mask"].sum())
+            out["object_px"] = np.int32(r["full_mask"].sum())  # the object's pixels in view ...
+            out["object_px_alone"] = np.int32(r.get("alone_px", 0))  # ... and with nothing in front of it
         if "empty" in r:
             out["background"] = self.empty_view(rng, f, r["empty"])
         return out

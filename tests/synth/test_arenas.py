@@ -83,6 +83,40 @@ def test_absent_frame_differs_from_the_same_frame_with_the_object_only_on_its_pi
         assert np.isnan(s["keypoints"]).all() and not s["visible"].any() and s["full"].any()
 
 
+def _pyrender_px(vertices: np.ndarray, faces: np.ndarray, k: Intrinsics) -> int:
+    """Pixels of a mesh (camera frame, metres) that bare pyrender draws at ``k``, nothing else in the scene."""
+    import trimesh
+
+    from synth.gl import pyrender, renderer
+    from synth.scene import GL_FROM_CV
+
+    scene = pyrender.Scene()
+    scene.add(pyrender.Mesh.from_trimesh(trimesh.Trimesh(vertices, faces, process=False)))  # camera frame as the world's
+    scene.add(pyrender.IntrinsicsCamera(k.fx, k.fy, k.cx + 0.5, k.cy + 0.5, znear=0.05, zfar=20.0), pose=GL_FROM_CV)
+    return int((renderer(k.width, k.height).render(scene, flags=pyrender.RenderFlags.DEPTH_ONLY) > 0).sum())
+
+
+def test_object_px_alone_counts_the_body_as_pyrender_draws_it_alone() -> None:
+    """A full frame's object_px_alone is the body's pixels with nothing else drawn, as bare pyrender counts them;
+    a box laid over the body takes pixels from object_px and none from object_px_alone."""
+    maker = _maker("mouse", "full_frame=true", "frames.touching=0")
+    rng = shard_rng(0, "alone", 0)
+    arena = maker.new_arena(rng)
+    sensor = maker.sensors[0]
+    draw, extra = maker.compose(rng, sensor, arena, STATUS["ok"])
+    frame = maker.finish(rng, sensor, arena, STATUS["ok"], maker.pose([draw])[0], extra)
+    top = frame.vertices[np.argmin(frame.vertices[:, 2])]  # the body's point nearest the camera
+    lid = np.eye(4)
+    lid[:3, :3] *= 0.03  # a 3 cm box a centimetre in front of it
+    lid[:3, 3] = top - [0, 0, 0.01 + 0.03]
+    covered = replace(frame, shapes={**frame.shapes, "box": [*frame.shapes.get("box", []), lid]})
+    plain, hidden = maker.render([frame, covered], full=True)
+    oracle = _pyrender_px(frame.vertices, maker.scene.object_faces, sensor.k)
+    assert oracle > 200 and abs(plain["alone_px"] - oracle) <= 0.03 * oracle, (plain["alone_px"], oracle)
+    assert hidden["alone_px"] == plain["alone_px"]
+    assert hidden["full_mask"].sum() < 0.8 * plain["full_mask"].sum() <= plain["alone_px"]
+
+
 def test_a_stored_background_is_the_same_view_without_the_object() -> None:
     """frames.background=true: the frames are the same bytes as without it; their background is farther than the
     frame under every keypoint in view (the floor under the body), and elsewhere within the sensor's noise."""
