@@ -432,6 +432,26 @@ def arena_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
     return lines
 
 
+def visible_table(all_res: dict[str, dict[str, Any]]) -> list[str]:
+    """Per object, test_full through seq's proposals + verifier, without and with the empty view: found of the frames
+    with the object and the mean over found, by how much of the body the scene lets the camera see
+    (:data:`infer.fullframe_eval.VISIBLE_BINS`); no rows for figures measured before synth recorded it."""
+    from infer.fullframe_eval import VISIBLE_BINS
+
+    lines = ["| object | background | " + " | ".join(f"{label} of the body in view" for _, _, label in VISIBLE_BINS) + " |",
+             "|---|---|" + "---|" * len(VISIBLE_BINS)]
+    for obj, res in all_res.items():
+        verified = res.get("seq", {}).get("full_frames", {}).get("verified", {})
+        for mode, name in (("none", "none"), ("sample", "its empty view")):
+            ff = verified.get(mode, {})
+            by, means = ff.get("by_visible"), ff.get("mean_mm_found_by_visible", {})
+            if by:
+                cells = [(f"{by[label][0]}/{by[label][1]}" + (f", {means[label]:.1f} mm" if label in means else "")) if label in by
+                         else "-" for _, _, label in VISIBLE_BINS]
+                lines.append(f"| {obj} | {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def full_frame_table(all_res: dict[str, dict[str, Any]], key: str) -> list[str]:
     """One row per object, method and background: found rate, false positives, mean over found frames
     beside the crop mean, their ratio (target <= 1.15 for seq) and the pipeline's FPS at batch 1."""
@@ -565,6 +585,11 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              *full_frame_table(all_res, "sequence_frames"), "",
              "### An arena kind held out of training (the mouse on plus and Y mazes)", "", *full_frame_table(all_res, "held_out_mazes"), "",
              "### Found per arena kind (seq, proposals + verifier, no background)", "", *arena_table(all_res), "",
+             "### Found by how much of the body is in view (test_full, seq, proposals + verifier)", "",
+             "The body's pixels in the frame over its pixels with nothing else drawn (synth's `object_px` / `object_px_alone`; the "
+             "part out of the frame counts in neither): a mouse under a home cage's food hopper or wire lid, or behind an "
+             "operant chamber's equipment, is partly hidden. Each cell: found of the frames with the object, mean over found.", "",
+             *visible_table(all_res), "",
              "### Single-frame detection time (median ms per frame, the cameras of test_full and the sequences, no background)", "",
              *detection_time_table(all_res), "",
              "### Tracking the sequences split against per-frame estimation (seq)", "", *tracking_table(all_res), "",

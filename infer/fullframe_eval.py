@@ -26,6 +26,9 @@ from synth.shards import Split
 
 MODES = ("none", "sample", "sequence")  # where a background comes from
 MIN_EMPTY = 3  # a sequence's frames without the object make its background when it has this many
+# how much of the body the scene lets the camera see: its pixels in view over its pixels drawn alone (synth's
+# object_px / object_px_alone; the part out of the frame counts in neither), in these bins
+VISIBLE_BINS = ((0.0, 0.5, "under half"), (0.5, 0.9, "half to 90%"), (0.9, float("inf"), "90% or more"))
 
 
 def background_modes(folder: str | Path) -> tuple[str, ...]:
@@ -71,6 +74,13 @@ def backgrounds(split: Split, idx: list[int], mode: str) -> dict[int, np.ndarray
     return out
 
 
+def visible_bin(share: float | None) -> str | None:
+    """The :data:`VISIBLE_BINS` label of a body's visible share (None: not recorded)."""
+    if share is None:
+        return None
+    return next(label for lo, hi, label in VISIBLE_BINS if lo <= share < hi)
+
+
 def summarise(records: list[dict[str, Any]], cube_mm: float, min_confidence: float) -> dict[str, Any]:
     """Found rate, false positives, errors over found frames (never one without the others)."""
     with_obj = [r for r in records if r["present"]]
@@ -81,19 +91,25 @@ def summarise(records: list[dict[str, Any]], cube_mm: float, min_confidence: flo
     by_status: dict[str, list[int]] = {}  # status -> [found, frames]: where the misses are
     by_camera: dict[str, list[int]] = {}  # frame size -> [found, frames with the object, reported, frames without]
     by_arena: dict[str, list[int]] = {}  # arena kind -> the same
-    errors: dict[str, dict[str, list[float]]] = {"status": {}, "camera": {}, "arena": {}}  # errors over found, per key
+    by_visible: dict[str, list[int]] = {}  # visible share bin -> [found, frames]: are the misses hidden bodies?
+    errors: dict[str, dict[str, list[float]]] = {"status": {}, "camera": {}, "arena": {}, "visible": {}}  # over found, per key
     for r, rep in zip(records, reported, strict=True):
         for by, key in ((by_camera, r.get("camera", "?")), (by_arena, r.get("arena", "?"))):
             tally = by.setdefault(key, [0, 0, 0, 0])
             tally[0 if r["present"] else 2] += rep
             tally[1 if r["present"] else 3] += 1
         if r["present"]:
-            tally = by_status.setdefault(r.get("status", "ok"), [0, 0])
-            tally[0] += rep
-            tally[1] += 1
+            seen = visible_bin(r.get("visible"))
+            for by, key in ((by_status, r.get("status", "ok")), (by_visible, seen)):
+                if key is not None:
+                    tally = by.setdefault(key, [0, 0])
+                    tally[0] += rep
+                    tally[1] += 1
             if rep:
-                for what, default in (("status", "ok"), ("camera", "?"), ("arena", "?")):
-                    errors[what].setdefault(r.get(what, default), []).append(r["error_mm"])
+                for what, key in (("status", r.get("status", "ok")), ("camera", r.get("camera", "?")),
+                                  ("arena", r.get("arena", "?")), ("visible", seen)):
+                    if key is not None:
+                        errors[what].setdefault(key, []).append(r["error_mm"])
     means = {what: {k: float(np.mean(v)) for k, v in by.items()} for what, by in errors.items()}
     false_positives = sum(rep for r, rep in zip(records, reported, strict=True) if not r["present"])
     return {
@@ -110,9 +126,18 @@ def summarise(records: list[dict[str, Any]], cube_mm: float, min_confidence: flo
         "mean_mm_found_by_camera": means["camera"],
         "by_arena": by_arena,
         "mean_mm_found_by_arena": means["arena"],
+        "by_visible": by_visible,
+        "mean_mm_found_by_visible": means["visible"],
         "pipeline_fps_batch1": len(records) / max(sum(r["seconds"] for r in records), 1e-9),
         "pipeline_ms_median": 1000 * float(np.median([r["seconds"] for r in records])) if records else None,
     }
+
+
+def visible_share(s: dict[str, np.ndarray]) -> float | None:
+    """The share of a sample's body (in the frame) that the scene lets the camera see; None where synth did not
+    record it (data made before object_px_alone) or the body drew no pixel."""
+    alone = int(s.get("object_px_alone", 0))
+    return float(s["object_px"]) / alone if alone > 0 and "object_px" in s else None
 
 
 def _record(est: PoseEstimator, s: dict[str, np.ndarray], k: Intrinsics, bg: np.ndarray | None, keypoints: list[int],
@@ -126,7 +151,8 @@ def _record(est: PoseEstimator, s: dict[str, np.ndarray], k: Intrinsics, bg: np.
     present = bool(s["present"]) if "present" in s else True
     rec = {"present": present, "found": e.found, "confidence": e.confidence, "seconds": seconds, "reason": e.reason,
            "error_mm": None, "centre_error_mm": None, "status": STATUS_NAME.get(int(s.get("status", 0)), "ok"),
-           "camera": f"{k.width}x{k.height}", "arena": KINDS[int(s["arena"])] if int(s.get("arena", 255)) < len(KINDS) else "none"}
+           "camera": f"{k.width}x{k.height}", "arena": KINDS[int(s["arena"])] if int(s.get("arena", 255)) < len(KINDS) else "none",
+           "visible": visible_share(s)}
     if e.found and present:
         truth = s["keypoints"][keypoints]
         rec["error_mm"] = float(np.linalg.norm(e.keypoints[keypoints] - truth, axis=-1).mean())

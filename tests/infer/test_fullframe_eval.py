@@ -45,6 +45,23 @@ def test_found_by_camera_and_mean_by_status_are_counted_per_frame_size() -> None
     assert _camera_cell({k: v for k, v in s.items() if k != "mean_mm_found_by_camera"}) == "512x424 2/3 (1/1), 640x480 1/1 (0/1)"
 
 
+def test_found_by_visible_share_bins_the_frames_by_the_body_in_view() -> None:
+    from bench.fullframe import visible_table
+    from infer.fullframe_eval import visible_share
+
+    recs = [{**_rec("ok", True, err=2.0), "visible": 1.0}, {**_rec("ok", False), "visible": 0.2},
+            {**_rec("touching", True, err=6.0), "visible": 0.5}, {**_rec("ok", True, err=4.0), "visible": 0.49},
+            {**_rec("absent", False, present=False), "visible": None}, _rec("ok", True)]  # the last: not recorded
+    s = summarise(recs, 150.0, min_confidence=0.0)
+    assert s["by_visible"] == {"90% or more": [1, 1], "under half": [1, 2], "half to 90%": [1, 1]}
+    assert s["mean_mm_found_by_visible"] == {"90% or more": 2.0, "half to 90%": 6.0, "under half": 4.0}
+    rows = visible_table({"mouse": {"seq": {"full_frames": {"verified": {"none": s}}}}})
+    assert rows[2] == "| mouse | none | 1/2, 4.0 mm | 1/1, 6.0 mm | 1/1, 2.0 mm |" and len(visible_table({"fish": {}})) == 2
+    assert visible_share({"object_px": np.int32(30), "object_px_alone": np.int32(40)}) == 0.75
+    assert visible_share({"object_px": np.int32(0), "object_px_alone": np.int32(0)}) is None  # absent
+    assert visible_share({"object_px": np.int32(30)}) is None  # data made before object_px_alone
+
+
 class _SlowFirst:
     """An estimator whose first call on a frame takes 40 ms (the machine busy) and later ones 1 ms."""
 
