@@ -41,7 +41,13 @@ TRAIN_SET = ["--train-set", "frames.partial=0.1"]
 # detect_val chooses the verifier's thresholds (train.verifier.choose_thresholds) and the re-centring: at 300 / 200 / 200
 # frames it held 64 / 49 / 44 without the object, and one empty frame's proposal at 0.98 set the mouse's and the hand's
 # threshold near 0.99 (detect_val found 175 of 236 and 122 of 156 frames with the object), so it holds three times as many
-DETECT_FRAMES = {"mouse": (2000, 900, 11), "fish": (1500, 600, 21), "hand": (1500, 600, 21)}
+DETECT_FRAMES = {"mouse": (6000, 900, 11), "fish": (1500, 600, 21), "hand": (1500, 600, 21)}
+# The mouse's detect_train grew 2000 -> 6000 frames for its verifier (the detector keeps the first 2000: detection.yaml's
+# frames), trained 10000 steps instead of 5000, its thresholds chosen on detect_val as always: the whole pipeline (seq, no
+# background) on detect_val found 632 -> 648 of 706, reported 0 -> 0 of 194, wrong objects 1 -> 0 (cost 79 -> 58); on
+# test_full 313 -> 321 of 359, 0 -> 0 of 41, mean over found 8.38 -> 7.22 mm, wrong objects 2 -> 0; the held-out mazes
+# 34 -> 122 of 365, 0 -> 0 of 35; the sequences 117 of 117 either way. Its context crop at 1.5 cubes instead of 2.5 (2000
+# frames, 5000 steps): detect_val 621 found, 1 reported (cost 90), the held-out mazes 77 found, 1 reported: not kept.
 # The test_full figures in these comments are the earlier test_full's: 100 frames in 2 shards, so 2 cameras (86-90 with
 # the object). Tried and not kept: the mouse's verifier mined from 8000 detect_train frames instead of 2000 (same detector,
 # steps and width; two seeds each): on 400 mixed-camera frames found 325, 324 against 323, 328 of 356, reported 2, 1

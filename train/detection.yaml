@@ -3,10 +3,12 @@
 # dataclasses' defaults). Why each, with the figures: the comments above bench/fullframe.py's detection_steps, RESULTS.md.
 mouse:
   # two detectors trained alike, averaged: behind one verifier two single trainings found 71 and 76 of test_full's
-  # 86 frames with the object, the pair 79
-  detector: {members: 2}
-  # wider and longer: on detect_val 199 of 227 found against 194 with 2000 steps at width 16
-  verifier: {steps: 5000, width: 24}
+  # 86 frames with the object, the pair 79; on detect_train's first 2000 frames (the verifier learns from all 6000)
+  detector: {members: 2, frames: 2000}
+  # wider and longer: on detect_val 199 of 227 found against 194 with 2000 steps at width 16; mined from 6000 frames
+  # (not 2000) and trained 10000 steps (not 5000), the whole pipeline on detect_val found 632 -> 648 of 706, 0 -> 0 of 194
+  # empty frames reported, wrong objects 1 -> 0
+  verifier: {steps: 10000, width: 24}
 fish:
   # the centre's depth predicted, not read from the map under the peak (under a thin fish it is often the tank's bottom)
   detector: {depth_head: true}

@@ -88,6 +88,9 @@ class DetectorConfig:
     # copies trained alike from seeds seed, seed + 1, ..., their outputs averaged: two trainings of one mouse detector on the
     # same frames found 71 and 76 of test_full's 86 frames with the object (the same verifier), the pair of them 79
     members: PositiveInt = 1
+    # the first this many frames of each training split (0: all): the verifier learns from more frames of the same split
+    # than the detector needs (train/detection.yaml's mouse)
+    frames: NonNegativeInt = 0
 
     def __post_init__(self) -> None:
         if self.members < 1:
@@ -307,11 +310,12 @@ def load_grids(folder: Path, cfg: DetectorConfig, limit: int | None = None) -> G
     return g
 
 
-def load_splits(root: Path, names: str, cfg: DetectorConfig) -> Grids:
-    """:func:`load_grids` of the comma-separated split ``names`` under ``root``, concatenated."""
+def load_splits(root: Path, names: str, cfg: DetectorConfig, limit: int | None = None) -> Grids:
+    """:func:`load_grids` of the comma-separated split ``names`` under ``root`` (the first ``limit`` frames of each),
+    concatenated."""
     g = Grids([], [], [], [], [], [])
     for name in names.split(","):
-        part = load_grids(root / name, cfg)
+        part = load_grids(root / name, cfg, limit)
         for f in dataclasses.fields(Grids):
             getattr(g, f.name).extend(getattr(part, f.name))
     return g
@@ -455,11 +459,13 @@ def train(cfg: DetectorConfig, data: Path, runs: Path, train_split: str = "detec
     """Train on ``data/<object>/<train_split>``, choose the threshold on ``val_split`` (each may name
     several splits, comma-separated), write the run."""
     root = Path(data) / cfg.object
-    probe = Split(root / train_split.split(",")[0])
-    kp = np.concatenate([a["keypoints"][a["present"].astype(bool)] for a in probe.arrays]) if "present" in probe.keys else None
-    if kp is not None and len(kp):
-        cfg = dataclasses.replace(cfg, z_ref_mm=float(np.median(kp.mean(1)[:, 2])))
-    g, val = load_splits(root, train_split, cfg), load_splits(root, val_split, cfg)
+    probe, limit = Split(root / train_split.split(",")[0]), cfg.frames or None
+    if "present" in probe.keys:
+        b = probe.batch(np.arange(min(limit or len(probe), len(probe))), keys=("keypoints", "present"))
+        kp = b["keypoints"][b["present"].astype(bool)]
+        if len(kp):
+            cfg = dataclasses.replace(cfg, z_ref_mm=float(np.median(kp.mean(1)[:, 2])))
+    g, val = load_splits(root, train_split, cfg, limit), load_splits(root, val_split, cfg)
     t0 = time.perf_counter()
     fitted = [fit(dataclasses.replace(cfg, seed=cfg.seed + m), g, progress) for m in range(cfg.members)]
     model = combined([net for net, _ in fitted])

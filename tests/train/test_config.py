@@ -139,6 +139,6 @@ def test_each_objects_detection_settings_come_from_detection_yaml() -> None:
         for key, value in (table[obj].get("verifier") or {}).items():
             assert getattr(ver, key) == value, (obj, key)
     assert detector_config("mouse").members == 2 and detector_config("mouse", ["members=1"]).members == 1
-    assert verifier_config("mouse", 150.0, "top").steps == 5000 and verifier_config("mouse", 150.0, "top", ["steps=10"]).steps == 10
+    assert verifier_config("mouse", 150.0, "top").steps == 10000 and verifier_config("mouse", 150.0, "top", ["steps=10"]).steps == 10
     assert verifier_config("gripper_arm", 150.0, "front") == VerifierConfig(object="gripper_arm", cube_mm=150.0, view="front")
-    assert DetectorConfig().members == 1 and VerifierConfig().steps == 3000  # the dataclasses keep their own defaults
+    assert DetectorConfig().members == 1 and DetectorConfig().frames == 0 and VerifierConfig().steps == 3000  # their own defaults

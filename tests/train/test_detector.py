@@ -4,6 +4,7 @@ independent oracles: synth.camera.project for the centre, plain arithmetic for t
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from synth.camera import Intrinsics, project
@@ -78,3 +79,20 @@ def test_threshold_sits_in_the_gap_between_empty_and_object_scores():
     assert 0.3 < thr < 0.6
     thr = choose_threshold(np.array([0.2, 0.8, 0.9]), np.array([0.1, 0.5]))  # one miss is cheaper than one false positive
     assert 0.5 < thr < 0.8
+
+
+def test_frames_trains_on_the_first_frames_of_the_split_alone(tiny_data, tmp_path) -> None:
+    """detector setting frames=N: the grids and the reference depth come from the split's first N frames only."""
+    import json
+
+    from synth.shards import Split
+    from train.detector import config_for, load_splits, train
+
+    root = tiny_data / "mouse"
+    assert len(load_splits(root, "test_full", config_for("mouse"), 4).inputs) == 4
+    kp = Split(root / "test_full").batch(np.arange(6), keys=("keypoints",))["keypoints"].mean(1)[:, 2]
+    for frames, want in ((3, np.median(kp[:3])), (0, np.median(kp))):
+        run = train(config_for("mouse", ["steps=0", f"frames={frames}"]), tiny_data, tmp_path / str(frames), "test_full", "test_full",
+                    progress=False)
+        assert json.loads((run / "config.json").read_text())["z_ref_mm"] == pytest.approx(float(want), rel=1e-6)
+    assert np.median(kp[:3]) != np.median(kp)
