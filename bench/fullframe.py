@@ -43,11 +43,14 @@ TRAIN_SET = ["--train-set", "frames.partial=0.1"]
 # threshold near 0.99 (detect_val found 175 of 236 and 122 of 156 frames with the object), so it holds three times as many
 DETECT_FRAMES = {"mouse": (6000, 900, 11), "fish": (1500, 600, 21), "hand": (1500, 600, 21)}
 # The mouse's detect_train grew 2000 -> 6000 frames for its verifier (the detector keeps the first 2000: detection.yaml's
-# frames), trained 10000 steps instead of 5000, its thresholds chosen on detect_val as always: the whole pipeline (seq, no
-# background) on detect_val found 632 -> 648 of 706, reported 0 -> 0 of 194, wrong objects 1 -> 0 (cost 79 -> 58); on
-# test_full 313 -> 321 of 359, 0 -> 0 of 41, mean over found 8.38 -> 7.22 mm, wrong objects 2 -> 0; the held-out mazes
-# 34 -> 122 of 365, 0 -> 0 of 35; the sequences 117 of 117 either way. Its context crop at 1.5 cubes instead of 2.5 (2000
-# frames, 5000 steps): detect_val 621 found, 1 reported (cost 90), the held-out mazes 77 found, 1 reported: not kept.
+# frames; trained again so, the same weights to the bit), trained 10000 steps instead of 5000, seed 1, its thresholds
+# chosen on detect_val as always. The whole pipeline (seq, no background) on detect_val: found 632 -> 637 of 706,
+# reported 0 -> 0 of 194, wrong objects 1 -> 0 (cost 79 -> 69; seed 0: 641, 1, 0, cost 70); test_full 313 -> 311 of 359,
+# 0 -> 0 of 41, mean over found 8.38 -> 6.67 mm, wrong objects 2 -> 0 (seed 0: 315, 1 reported); the held-out mazes
+# 34 -> 106 of 365, 0 of 35 (seed 0: 115). Its context crop at 1.5 cubes instead of 2.5 (2000 frames, 5000 steps):
+# detect_val 621 found, 1 reported (cost 90), the held-out mazes 77, 1 reported: not kept. The fish's verifier from 4500
+# detect_train frames (not 1500) at 5000 steps (not 2000): detect_val 455 -> 455 of 476, 0 of 124, wrong 2 -> 1 (cost 31 ->
+# 26), but test_full 327 -> 322 of 348 and still 1 of 52 reported: not kept, on one frame's evidence.
 # The test_full figures in these comments are the earlier test_full's: 100 frames in 2 shards, so 2 cameras (86-90 with
 # the object). Tried and not kept: the mouse's verifier mined from 8000 detect_train frames instead of 2000 (same detector,
 # steps and width; two seeds each): on 400 mixed-camera frames found 325, 324 against 323, 328 of 356, reported 2, 1
@@ -93,8 +96,10 @@ DETECT_FRAMES = {"mouse": (6000, 900, 11), "fish": (1500, 600, 21), "hand": (150
 VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures on a new machine "
                  "(each step's commit is in `results/fullframe/steps.json`: every object's steps in one `--no-measure` invocation; "
                  "in a second, detect_val rendered again at its present size, the verifiers trained again on the same frames "
-                 "(the same weights, thresholds chosen on the larger split) and the re-centring chosen again; then every "
-                 "measurement in one `--measure-only` alone).")
+                 "(the same weights, thresholds chosen on the larger split) and the re-centring chosen again; in a third, the "
+                 "mouse's detect_train grown to 6000 frames, its detector trained again on the first 2000 and its verifier on "
+                 "all of them; test_full rendered again by the same command for synth's `object_px_alone`, every other array "
+                 "the same bytes as before; then every measurement in one `--measure-only` alone).")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
@@ -568,7 +573,8 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "Detection: *geometric* is `infer.detect` alone; *proposals + verifier* "
              "is `infer.verify`: the learned centre detector (`train.detector`, 6000 steps on the `detect_train` full frames, 20% "
              "without the object) proposes its 5 strongest peaks, judged strongest first by the verifier (`train.verifier`, "
-             "2000 steps on proposals mined from the same frames, the mouse's 5000 at width 24; thresholds chosen on `detect_val`); "
+             "2000 steps on proposals mined from the same frames, the mouse's 10000 at width 24 from its 6000 detect_train "
+             "frames, of which its detector saw the first 2000; thresholds chosen on `detect_val`); "
              "only when it vouches for none does the geometric blob join them, and it picks one; when it vouches for none of them, "
              "its likeliest is cropped again around the pose network's estimate there and judged once more, or it says absent "
              "(`PoseEstimator.rescued`). On single frames a seq run's first pass (and the rescue's estimate) is its para "

@@ -6,9 +6,12 @@ mouse:
   # 86 frames with the object, the pair 79; on detect_train's first 2000 frames (the verifier learns from all 6000)
   detector: {members: 2, frames: 2000}
   # wider and longer: on detect_val 199 of 227 found against 194 with 2000 steps at width 16; mined from 6000 frames
-  # (not 2000) and trained 10000 steps (not 5000), the whole pipeline on detect_val found 632 -> 648 of 706, 0 -> 0 of 194
-  # empty frames reported, wrong objects 1 -> 0
-  verifier: {steps: 10000, width: 24}
+  # (not 2000) and trained 10000 steps (not 5000). The whole pipeline on detect_val (found of 706, reported of 194, wrong
+  # objects; cost = misses + 5 x (reported + wrong)): 2000 frames, 5000 steps, seed 0: 632, 0, 1 (79); 6000 and 10000,
+  # seed 0: 641, 1, 0 (70); seed 1: 637, 0, 0 (69), kept; seed 0 with 2 torch threads: 648, 0, 0 (58), which the bench's
+  # one thread does not reproduce. The three new trainings on test_full: 315, 311, 321 of 359 found (the old 313),
+  # 1, 0, 0 of 41 reported: a training's seed moves the found count by as much as the change did
+  verifier: {steps: 10000, width: 24, seed: 1}
 fish:
   # the centre's depth predicted, not read from the map under the peak (under a thin fish it is often the tank's bottom)
   detector: {depth_head: true}
