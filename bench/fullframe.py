@@ -46,7 +46,7 @@ DETECT_FRAMES = {"mouse": (6000, 900, 11), "fish": (1500, 600, 21), "hand": (150
 # frames; trained again so, the same weights to the bit), trained 10000 steps instead of 5000, seed 1, its thresholds
 # chosen on detect_val as always. The whole pipeline (seq, no background) on detect_val: found 632 -> 637 of 706,
 # reported 0 -> 0 of 194, wrong objects 1 -> 0 (cost 79 -> 69; seed 0: 641, 1, 0, cost 70); test_full 313 -> 311 of 359,
-# 0 -> 0 of 41, mean over found 8.38 -> 6.67 mm, wrong objects 2 -> 0 (seed 0: 315, 1 reported); the held-out mazes
+# 0 -> 0 of 41, mean over found 8.38 -> 6.63 mm, wrong objects 2 -> 0 (seed 0: 315, 1 reported); the held-out mazes
 # 34 -> 106 of 365, 0 of 35 (seed 0: 115). Its context crop at 1.5 cubes instead of 2.5 (2000 frames, 5000 steps):
 # detect_val 621 found, 1 reported (cost 90), the held-out mazes 77, 1 reported: not kept. The fish's verifier from 4500
 # detect_train frames (not 1500) at 5000 steps (not 2000): detect_val 455 -> 455 of 476, 0 of 124, wrong 2 -> 1 (cost 31 ->
@@ -93,13 +93,9 @@ DETECT_FRAMES = {"mouse": (6000, 900, 11), "fish": (1500, 600, 21), "hand": (150
 # 87; the sequences 118, 116 -> 117 of 118), nor the hand's (78, 76 -> 77 of 90, and 1 of 10 empty frames reported against 0;
 # the sequences 97 of 97 by all three), so they keep one network.
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
-VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made afresh for these figures on a new machine "
-                 "(each step's commit is in `results/fullframe/steps.json`: every object's steps in one `--no-measure` invocation; "
-                 "in a second, detect_val rendered again at its present size, the verifiers trained again on the same frames "
-                 "(the same weights, thresholds chosen on the larger split) and the re-centring chosen again; in a third, the "
-                 "mouse's detect_train grown to 6000 frames, its detector trained again on the first 2000 and its verifier on "
-                 "all of them; test_full rendered again by the same command for synth's `object_px_alone`, every other array "
-                 "the same bytes as before; then every measurement in one `--measure-only` alone).")
+VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made from nothing for these figures, on a machine "
+                 "that had none, each object's steps and then its measurements in one invocation (the mouse and the fish in "
+                 "one, the hand in a second; each step's commit and time are in `results/fullframe/steps.json`).")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth

@@ -11,6 +11,8 @@ mouse:
   # seed 0: 641, 1, 0 (70); seed 1: 637, 0, 0 (69), kept; seed 0 with 2 torch threads: 648, 0, 0 (58), which the bench's
   # one thread does not reproduce. The three new trainings on test_full: 315, 311, 321 of 359 found (the old 313),
   # 1, 0, 0 of 41 reported: a training's seed moves the found count by as much as the change did
+  # On make detection's own data (mazes in training) against the old verifier trained on the same frames: 305 against
+  # 301 of 360 found, but 1 against 0 of 40 empty frames reported (README, "Your own recording"): not a clear gain
   verifier: {steps: 10000, width: 24, seed: 1}
 fish:
   # the centre's depth predicted, not read from the map under the peak (under a thin fish it is often the tank's bottom)
