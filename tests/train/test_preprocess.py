@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from synth.camera import Intrinsics
-from train.preprocess import crop_from_frame, cube_box, floor_plane, object_crop
+from train.preprocess import crop_from_frame, cube_box, floor_plane, object_crop, percentile
 
 
 def _scene(k: Intrinsics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -94,3 +94,15 @@ def test_the_trackers_plane_fit_is_trainings() -> None:
         (n0, d0), (n1, d1) = _dominant_plane(pts), training_plane(pts)
         np.testing.assert_allclose(n1, n0, atol=1e-12)
         assert abs(d1 - d0) < 1e-9
+
+
+def test_percentile_is_numpys_to_the_bit() -> None:
+    """The gate's near depth (every crop, training's and inference's) must not move: numpy is the oracle,
+    on rounded depths (ties), both sides of gamma 0.5, single points and the ends."""
+    rng = np.random.default_rng(0)
+    for _ in range(3000):
+        x = rng.normal(600, 50, int(rng.integers(1, 2000))).round(int(rng.integers(0, 3)))
+        q = float(rng.choice([0, 1, 2, 25, 33.3, 50, 75, 99, 100]))
+        assert percentile(x, q) == np.percentile(x, q), (len(x), q)
+    x32 = rng.normal(600, 50, 500).astype(np.float32)  # handed to numpy
+    assert percentile(x32, 2) == np.percentile(x32, 2)
