@@ -414,6 +414,32 @@ class PoseEstimator:
         d = check_depth(depth)
         return self.crop_at(d, as_intrinsics(intrinsics, d.shape), keypoints.mean(0).astype(np.float64))
 
+    def recentred(self, frames: list[tuple[np.ndarray, Intrinsics]], crops: list[tuple[np.ndarray, np.ndarray]],
+                  para_first: bool = True) -> tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray, list[np.ndarray] | None]:
+        """From each frame's first crop (network input, centre), the network and up to :attr:`recentre`
+        re-centring passes (:meth:`recrop`); a frame's pass is its last once its crop moved less than the
+        rule's ``settle`` share of the cube from the one before (:class:`infer.recentring.Recentring`), and
+        only a last pass runs the whole network when ``para_first``. Returns the final crops, their
+        keypoints (B, T, 3) mm, and each frame's estimate of the pass before (None without passes)."""
+        passes, settle = self.recentre, self.recentring.settle * self.cube_mm
+        kps = list(self.predict_batch(crops, first=para_first and passes > 0))
+        if passes == 0:
+            return crops, np.stack(kps), None
+        crops, first, active = list(crops), [None] * len(crops), list(range(len(crops)))
+        for r in range(passes):
+            new = {j: self.recrop(*frames[j], kps[j]) for j in active}
+            last = [j for j in active if r == passes - 1 or np.linalg.norm(new[j][1] - crops[j][1]) < settle]
+            more = [j for j in active if j not in set(last)]
+            for group, para in ((last, False), (more, para_first)):
+                if group:
+                    got = self.predict_batch([new[j] for j in group], first=para)
+                    for j, kp in zip(group, got, strict=True):
+                        first[j], kps[j], crops[j] = kps[j], kp, new[j]
+            active = more
+            if not active:
+                break
+        return crops, np.stack(kps), first
+
     def estimate(self, depth: np.ndarray, intrinsics, background: np.ndarray | None = None,
                  at: np.ndarray | None = None) -> Estimate:
         """One full frame (H, W) in mm (uint16 or float) -> Estimate; ``background``: (H, W) mm of
@@ -445,11 +471,7 @@ class PoseEstimator:
         if not found:
             return out
         frames = {i: prepared[i][3:] for i in found}
-        crops = [prepared[i][:2] for i in found]
-        kps, first = self.predict_batch(crops, first=para_first and self.recentre > 0), None
-        for r in range(self.recentre):
-            crops = [self.recrop(*frames[i], kp) for i, kp in zip(found, kps, strict=True)]
-            kps, first = self.predict_batch(crops, first=para_first and r < self.recentre - 1), kps
+        crops, kps, first = self.recentred([frames[i] for i in found], [prepared[i][:2] for i in found], para_first)
         for j, i in enumerate(found):
             plane = prepared[i][2].plane
             if self.verifier is not None:  # how likely the cube holds the object: the detection's, or at the crop

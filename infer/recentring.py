@@ -46,7 +46,9 @@ if TYPE_CHECKING:
 FILE = "recentre.json"
 FORMAT = "deep-l2s-recentre/1"
 MAX_PASSES = 3  # re-centring passes calibrate tries: each costs a network pass and a crop
-PASS_GAIN = 0.01  # one more pass is chosen only where it lowers the mean by this share
+PASS_GAIN = 0.01  # more passes are chosen only where they lower the mean by this share
+SETTLES = (0.02, 0.04)  # shares of the cube: a pass whose crop moved less is the last (Recentring.settle)
+OFFSET = 1 / 3  # cubes: calibrate's second set of starts, each detection moved this far across the view
 
 
 @dataclass(frozen=True)
@@ -58,6 +60,7 @@ class Recentring:
     iters: Annotated[NonNegativeInt, Le(4)] = 2
     pull: Fraction = 1.0
     passes: Annotated[PositiveInt, Le(MAX_PASSES)] = 1
+    settle: Fraction = 0.0  # a pass whose crop moved less than this share of the cube is the last (0: always ``passes``)
 
     @property
     def refines(self) -> bool:
@@ -67,7 +70,8 @@ class Recentring:
     @property
     def label(self) -> str:
         where = f"{self.iters} step{'s' * (self.iters > 1)}, pull {self.pull:g}" if self.refines else "centroid"
-        return f"{where}, {self.passes} pass{'es' * (self.passes > 1)}"
+        most = f"up to {self.passes} passes, settled under {self.settle:g} cube" if self.settle > 0 and self.passes > 1 else ""
+        return f"{where}, {most or f'{self.passes} pass' + 'es' * (self.passes > 1)}"
 
     def centre(self, centroid: np.ndarray, refined: np.ndarray | None) -> np.ndarray:
         """The crop centre (3,) mm from the estimate's ``centroid`` and its refined centre (None: no
@@ -96,17 +100,28 @@ def read(run: Path) -> Recentring:
     return load(Recentring, raw.get("chosen", {}), str(path))
 
 
-def errors_by_rule(est: PoseEstimator, folder: Path, keypoints: list[int],
-                   candidates: tuple[Recentring, ...] = CANDIDATES, passes: int = MAX_PASSES) -> np.ndarray:
-    """Mean keypoint error (F, C, P) mm of each candidate rule after 1..``passes`` re-centring passes,
-    over the frames of ``folder`` where the estimator's detection is right (within half a cube of the
-    true centre); the first pass, and every pass but the last as para alone, as
-    :meth:`~infer.estimator.PoseEstimator.estimate_batch` runs them."""
+def start_offset(i: int, cube_mm: float, offset_cubes: float) -> np.ndarray:
+    """The displacement (3,) mm of frame ``i``'s start: ``offset_cubes`` of a cube across the view, in
+    a direction of its own (seeded by the frame), as a detection that took the mouse's edge or the
+    shadow beside it would be off."""
+    if offset_cubes == 0:
+        return np.zeros(3)
+    a = np.random.default_rng(i).uniform(0, 2 * np.pi)
+    return offset_cubes * cube_mm * np.array([np.cos(a), np.sin(a), 0.0])
+
+
+def chains(est: PoseEstimator, folder: Path, keypoints: list[int], candidates: tuple[Recentring, ...] = CANDIDATES,
+           passes: int = MAX_PASSES, offset_cubes: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame of ``folder`` where the estimator's detection is right (within half a cube of the true
+    centre) and per candidate rule, after each of 1..``passes`` re-centring passes: the mean keypoint error
+    (F, C, P) mm and how far that pass's crop moved from the one before (F, C, P) in cubes; the first
+    pass, and every pass but the last as para alone, as :meth:`~infer.estimator.PoseEstimator.estimate_batch`
+    runs them; ``offset_cubes``: each start moved that far off the detection (:func:`start_offset`)."""
     from infer.estimator import check_depth
     from infer.fullframe_eval import frame_intrinsics
     from synth.shards import Split
 
-    split, rows = Split(folder), []
+    split, rows, moves = Split(folder), [], []
     for i in range(len(split)):
         s = split[i]
         if not bool(s["present"]):
@@ -115,40 +130,70 @@ def errors_by_rule(est: PoseEstimator, folder: Path, keypoints: list[int],
         det = est.detect(d, k)
         if not det.found or np.linalg.norm(det.center - np.asarray(s["center"], np.float64)) > 0.5 * est.cube_mm:
             continue
-        first = est.predict_batch([est.crop_at(d, k, det.center, det.plane, iters=1)], first=True)[0]
-        kps, errs = [first] * len(candidates), []
+        crop = est.crop_at(d, k, det.center + start_offset(i, est.cube_mm, offset_cubes), det.plane, iters=1)
+        first = est.predict_batch([crop], first=True)[0]
+        kps, before, errs, moved = [first] * len(candidates), [crop[1]] * len(candidates), [], []
         for p in range(passes):
             crops = [est.recrop(d, k, kp, rule) for kp, rule in zip(kps, candidates, strict=True)]
             errs.append(np.linalg.norm(est.predict_batch(crops)[:, keypoints] - truth[keypoints], axis=-1).mean(-1))
+            moved.append([np.linalg.norm(c[1] - b) / est.cube_mm for c, b in zip(crops, before, strict=True)])
+            before = [c[1] for c in crops]
             if p < passes - 1:
                 kps = list(est.predict_batch(crops, first=True))
         rows.append(np.stack(errs, 1))
-    return np.array(rows).reshape(-1, len(candidates), passes)
+        moves.append(np.array(moved).T)
+    shape = (-1, len(candidates), passes)
+    return np.array(rows).reshape(shape), np.array(moves).reshape(shape)
 
 
-def fewest_passes(means: np.ndarray, gain: float = PASS_GAIN) -> int:
-    """The passes (1-based) to use given the mean (P,) after each: one more only where it lowers the
-    best mean so far by more than ``gain`` of it."""
-    best = 0
-    for p in range(1, len(means)):
-        if means[p] < means[best] * (1 - gain):
-            best = p
-    return best + 1
+def errors_by_rule(est: PoseEstimator, folder: Path, keypoints: list[int],
+                   candidates: tuple[Recentring, ...] = CANDIDATES, passes: int = MAX_PASSES,
+                   offset_cubes: float = 0.0) -> np.ndarray:
+    """The errors (F, C, P) mm of :func:`chains`."""
+    return chains(est, folder, keypoints, candidates, passes, offset_cubes)[0]
+
+
+def settled(errors: np.ndarray, moves: np.ndarray, passes: int, settle: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame the error and the passes used (1-based) of one rule from its :func:`chains` (F, P): the
+    first pass whose crop moved less than ``settle`` cubes is the last, else pass ``passes``."""
+    still = moves[:, :passes] < settle
+    still[:, passes - 1] = True
+    used = np.argmax(still, axis=1)
+    return errors[np.arange(len(errors)), used], used + 1
+
+
+def choose(means: np.ndarray, used: np.ndarray, gain: float = PASS_GAIN) -> int:
+    """The option to take, given each one's mean error (N,) and mean passes used (N,): the fewest passes
+    among those within ``gain`` of the lowest mean (of them, the lowest mean)."""
+    near = np.flatnonzero(means <= means.min() * (1 + gain))
+    return int(min(near, key=lambda n: (used[n], means[n])))
+
+
+def options(candidates: tuple[Recentring, ...] = CANDIDATES, passes: int = MAX_PASSES) -> list[Recentring]:
+    """Every rule calibrate weighs: each candidate at 1..``passes`` passes, each of several passes
+    also settling (:data:`SETTLES`)."""
+    return [replace(c, passes=p, settle=t) for c in candidates for p in range(1, passes + 1) for t in (SETTLES if p > 1 else (0.0,))]
 
 
 def calibrate(est: PoseEstimator, folder: Path, keypoints: list[int],
               candidates: tuple[Recentring, ...] = CANDIDATES, passes: int = MAX_PASSES) -> dict[str, Any]:
-    """Per candidate rule its passes (:func:`fewest_passes`), then the rule with the lowest mean error
-    on ``folder`` at its passes (:func:`errors_by_rule`), written to the run folder (:data:`FILE`)
-    with every rule's mean and median after each pass; returned as written."""
-    err = errors_by_rule(est, folder, keypoints, candidates, passes)
+    """The rule (:func:`options`) of :func:`choose` on ``folder``: its mean over the detections' starts
+    and over the same starts :data:`OFFSET` cubes off (:func:`chains`), the passes it uses from the
+    detections'; written to the run folder (:data:`FILE`) with every option's figures; returned as written."""
+    err, moves = chains(est, folder, keypoints, candidates, passes)
     if len(err) == 0:
         raise ValueError(f"{folder}: no frame with the object was detected right; cannot choose a re-centring")
-    means = err.mean(0)
-    chosen = [replace(c, passes=fewest_passes(means[j])) for j, c in enumerate(candidates)]
-    best = int(np.argmin([means[j, c.passes - 1] for j, c in enumerate(chosen)]))
-    out = {"format": FORMAT, "chosen": asdict(chosen[best]), "split": str(folder), "frames": len(err),
-           "candidates": [{**asdict(replace(c, passes=p + 1)), "mean_mm": float(means[j, p]), "median_mm": float(np.median(err[:, j, p]))}
-                          for j, c in enumerate(candidates) for p in range(passes)]}
+    err_off, moves_off = chains(est, folder, keypoints, candidates, passes, OFFSET)
+    rows = []
+    for rule in options(candidates, passes):
+        j = next(n for n, c in enumerate(candidates) if (c.iters, c.pull) == (rule.iters, rule.pull))
+        e, used = settled(err[:, j], moves[:, j], rule.passes, rule.settle)
+        e_off, used_off = settled(err_off[:, j], moves_off[:, j], rule.passes, rule.settle)
+        rows.append((rule, {"mean_mm": float(e.mean()), "median_mm": float(np.median(e)), "passes_used": float(used.mean()),
+                            "mean_mm_offset": float(e_off.mean()), "passes_used_offset": float(used_off.mean())}))
+    pooled = np.array([(r["mean_mm"] + r["mean_mm_offset"]) / 2 for _, r in rows])
+    best = choose(pooled, np.array([r["passes_used"] for _, r in rows]))
+    out = {"format": FORMAT, "chosen": asdict(rows[best][0]), "split": str(folder), "frames": len(err), "offset_cubes": OFFSET,
+           "candidates": [{**asdict(rule), **r} for rule, r in rows]}
     save_json(Path(est.run) / FILE, out)
     return out

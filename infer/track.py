@@ -591,16 +591,7 @@ class Tracker:
                   vouch_all: bool = False) -> None:
         """Crop, network and re-centring passes for frames ``idx`` (m,) from centres (m, 3);
         ``vouch_all``: the verifier checks every estimate, not only those the foreground says little of."""
-        centers, rule = guesses, self.est.recentring
-        for p in range(1 + self.s.recentre):
-            with self.timer("crop"):  # the first crop as training's; re-centring by the run's rule (infer.recentring)
-                centers = np.stack([self.refine(frames[i], c) if p == 0 else rule.around(c, partial(self.refine, frames[i]))
-                                    for i, c in zip(idx, centers, strict=True)])
-                images = np.stack([self.crop(frames[i], c) for i, c in zip(idx, centers, strict=True)])
-            with self.timer("network"):
-                kps = self.network(images, centers)
-            if p < self.s.recentre:
-                centers = kps.mean(1)
+        centers, images, kps = self._passes(frames, idx, guesses)
         with self.timer("confidence"):
             conf = self.confidence(frames, idx, kps, centers)
         with self.timer("verify"):
@@ -615,6 +606,31 @@ class Tracker:
         if self.twists:
             with self.timer("network"):
                 out["twists"][idx] = self.para_twists(images)
+
+    def _passes(self, frames: np.ndarray, idx: np.ndarray, guesses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(crop centres (m, 3), network inputs, keypoints (m, T, 3)) of frames ``idx`` from centres
+        ``guesses``: the first crop as training's, then the re-centring passes by the run's rule
+        (infer.recentring), a frame leaving them once its next crop would move less than the rule's
+        ``settle`` share of the cube (its last estimate stands, as the estimator's would within that)."""
+        rule, settle = self.est.recentring, self.est.recentring.settle * self.est.cube_mm
+        with self.timer("crop"):
+            centers = np.stack([self.refine(frames[i], c) for i, c in zip(idx, guesses, strict=True)])
+            images = np.stack([self.crop(frames[i], c) for i, c in zip(idx, centers, strict=True)])
+        with self.timer("network"):
+            kps = self.network(images, centers)
+        active = np.arange(len(idx))
+        for _ in range(self.s.recentre):
+            with self.timer("crop"):
+                new = np.stack([rule.around(kps[a].mean(0), partial(self.refine, frames[idx[a]])) for a in active])
+                moving = np.linalg.norm(new - centers[active], axis=1) >= settle
+                active, new = active[moving], new[moving]
+                if not len(active):
+                    break
+                centers[active] = new
+                images[active] = np.stack([self.crop(frames[idx[a]], c) for a, c in zip(active, new, strict=True)])
+            with self.timer("network"):
+                kps[active] = self.network(images[active], centers[active])
+        return centers, images, kps
 
     def verify(self, frames: np.ndarray, idx: np.ndarray, centers: np.ndarray, conf: np.ndarray,
                vouch_all: bool = False) -> tuple[np.ndarray, np.ndarray]:

@@ -306,18 +306,21 @@ def test_the_chosen_re_centring_is_the_one_whose_whole_pipeline_error_is_lowest(
     got = recentring.calibrate(est, folder, kps)
     split = Split(folder)
     assert got["frames"] == len(split)  # every tiny full frame holds the mouse and is found
-    assert len(got["candidates"]) == len(recentring.CANDIDATES) * recentring.MAX_PASSES
+    assert len(got["candidates"]) == len(recentring.options())
     for c in got["candidates"]:
-        est.recentring = recentring.Recentring(c["iters"], c["pull"], c["passes"])
-        assert est.recentre == c["passes"]
-        errs = [np.linalg.norm(est.estimate(split[i]["full"], _camera(split, i)).keypoints - split[i]["keypoints"], axis=-1).mean()
-                for i in range(len(split))]
-        assert c["mean_mm"] == pytest.approx(np.mean(errs), abs=1e-3)
+        if c["passes"] == 3 and c["settle"] == 0.02 or c["passes"] == 2 and c["settle"] == 0:  # 10 of 35 options: the test's time
+            rule = recentring.Recentring(c["iters"], c["pull"], c["passes"], c["settle"])
+            est.recentring = rule
+            assert est.recentre == c["passes"]
+            errs = [np.linalg.norm(est.estimate(split[i]["full"], _camera(split, i)).keypoints - split[i]["keypoints"], axis=-1).mean()
+                    for i in range(len(split))]
+            assert c["mean_mm"] == pytest.approx(np.mean(errs), abs=1e-3), rule.label
     chosen = recentring.Recentring(**got["chosen"])
-    mean = {(c["iters"], c["pull"], c["passes"]): c["mean_mm"] for c in got["candidates"]}
-    per_rule = {(r.iters, r.pull): recentring.fewest_passes(np.array([mean[(r.iters, r.pull, p + 1)] for p in range(recentring.MAX_PASSES)]))
-                for r in recentring.CANDIDATES}
-    assert chosen.passes == per_rule[(chosen.iters, chosen.pull)]
-    assert mean[(chosen.iters, chosen.pull, chosen.passes)] == min(mean[(*r, p)] for r, p in per_rule.items())
+    pooled = np.array([(c["mean_mm"] + c["mean_mm_offset"]) / 2 for c in got["candidates"]])
+    assert any(1 < c["passes_used"] < 3 for c in got["candidates"] if c["passes"] == 3 and c["settle"] == 0.02)  # frames that settle
+    keys = ("iters", "pull", "passes", "settle")
+    near = [c for c, m in zip(got["candidates"], pooled, strict=True) if m <= pooled.min() * (1 + recentring.PASS_GAIN)]
+    picked = next(c for c in got["candidates"] if {k: c[k] for k in keys} == got["chosen"])
+    assert picked in near and picked["passes_used"] == min(c["passes_used"] for c in near)  # the fewest passes near the lowest
     assert PoseEstimator.load(run).recentring == chosen and PoseEstimator.load(run).recentre == chosen.passes
     assert PoseEstimator.load(run, recentre=0).recentre == 0  # given, it wins over the run's

@@ -492,3 +492,34 @@ def test_the_command_line_sets_the_tracker_s_passes_and_the_session_records_them
         assert json.loads(read_session(tmp_path / passes / "recording.h5")[1]["settings"])["recentre"] == int(passes)
     with pytest.raises(SystemExit):
         main(["track", str(folder / "recording.npy"), "--run", str(run), "--recentre", "4"])
+
+
+def test_a_frame_whose_crop_would_move_less_than_the_settle_share_leaves_the_passes(seq, run: Path) -> None:
+    """The oracle is the tracker itself: settled under a whole cube, no crop moves that far, so every frame
+    leaves before its first re-centring pass (as with none); settled under 0, every pass runs; in between,
+    more network rows than none and fewer than every pass."""
+    from dataclasses import replace
+
+    from infer.track import Tracker
+
+    rec, _ = seq
+    est = PoseEstimator.load(run)
+
+    def passes(recentre: int, settle: float) -> tuple[np.ndarray, int]:
+        est.recentring = replace(est.recentring, passes=max(recentre, 1), settle=settle)
+        tr = Tracker(est, rec.intrinsics, rec.frames[ABSENT[0]].astype(np.float32), TrackSettings(chunk=8, recentre=recentre))
+        rows, network = [0], tr.network
+
+        def counted(images, centers):
+            rows[0] += len(images)
+            return network(images, centers)
+
+        tr.network = counted
+        return tr.track_chunk(rec.frames[:8])["keypoints_raw"], rows[0]
+
+    none, rows_none = passes(0, 0.0)
+    assert np.array_equal(passes(3, 1.0)[0], none, equal_nan=True) and passes(3, 1.0)[1] == rows_none
+    every, rows_every = passes(3, 0.0)
+    _, rows_some = passes(3, 0.02)
+    assert rows_none < rows_some < rows_every  # 8, 9 and 32 network rows when written
+    assert not np.array_equal(every, none, equal_nan=True)  # the passes do move these crops
