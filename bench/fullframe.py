@@ -369,6 +369,8 @@ def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
             if (root / "recording").is_dir():
                 entry["recording"] = tracking(run, root / "recording", crop["keypoints"], repeat=1)
         entry["recentring"] = recentring.read(run).label  # the rule its re-centring passes used (infer.recentring)
+        if recentring.vouched_starts(run):  # and the one from starts no verifier vouched for (geometric detections)
+            entry["recentring_rough"] = recentring.read(run, rough=True).label
         res[method] = entry
     return res
 
@@ -377,13 +379,18 @@ def recentring_sentence(all_res: dict[str, dict[str, Any]]) -> str:
     """Which re-centring rule each object's runs used, as RESULTS.md says it."""
     from infer.recentring import TRAINING
 
-    rules = {obj: {m: r[m].get("recentring") for m in ("para", "seq") if m in r} for obj, r in all_res.items()}
+    def label(entry: dict[str, Any]) -> str | None:
+        rough = entry.get("recentring_rough")
+        return entry.get("recentring") if rough is None else f"{entry.get('recentring')} (rough starts: {rough})"
+
+    rules = {obj: {m: label(r[m]) for m in ("para", "seq") if m in r} for obj, r in all_res.items()}
     if not any(v for r in rules.values() for v in r.values()):
         return ""
     each = "; ".join(f"{obj} " + (next(iter(r.values())) if len(set(r.values())) == 1 else ", ".join(f"{m} {v}" for m, v in r.items()))
                      for obj, r in rules.items())
     return ("The re-centring passes crop by each pose run's rule, chosen with their number on `detect_val` (`infer recentre`, "
-            f"`infer.recentring`; training's is {TRAINING.label}): {each}. ")
+            f"`infer.recentring`; training's is {TRAINING.label}), and where the verifier's detections chose it, a rule "
+            f"for rough starts (a third of a cube off), which geometric detections take: {each}. ")
 
 
 def _f(x: float | None, nd: int = 2) -> str:

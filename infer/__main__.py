@@ -97,10 +97,13 @@ def _recentre(args: argparse.Namespace) -> int:
     est = PoseEstimator.load(args.run)
     got = recentring.calibrate(est, args.split, metrics.table_keypoints(est.skel)[1])
     for c in got["candidates"]:
-        rule = recentring.Recentring(c["iters"], c["pull"], c["passes"])
-        print(f"{rule.label:32s} mean {c['mean_mm']:7.2f} mm  median {c['median_mm']:7.2f} mm")
-    chosen = recentring.Recentring(**got["chosen"])
-    print(f"{args.run}: re-centring {chosen.label}, on {got['frames']} frames of {args.split} -> {args.run / recentring.FILE}")
+        rule = recentring.Recentring(c["iters"], c["pull"], c["passes"], c["settle"])
+        print(f"{rule.label:58s} mean {c['mean_mm']:7.2f} mm ({c['passes_used']:.2f} passes), "
+              f"from starts 1/3 cube off {c['mean_mm_offset']:7.2f} mm ({c['passes_used_offset']:.2f})")
+    chosen, rough = recentring.Recentring(**got["chosen"]), recentring.Recentring(**got["rough"])
+    which = " (those no verifier vouched for)" if got["starts"] == "vouched" else ""
+    print(f"{args.run}: re-centring {chosen.label}; from rough starts{which} {rough.label}, "
+          f"on {got['frames']} frames of {args.split} -> {args.run / recentring.FILE}")
     return 0
 
 

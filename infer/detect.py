@@ -70,6 +70,7 @@ class Detection:
     plane: Plane | None = None
     pixels: int = 0
     score: float = 0.0  # how body-like the blob is (top view, see judge()), in [0, 1]
+    vouched: bool = False  # a verifier judged this centre (infer.verify): the start the run's re-centring was chosen for
 
     @property
     def found(self) -> bool:

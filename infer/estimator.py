@@ -217,6 +217,8 @@ class PoseEstimator:
         self.run, self.cfg, self.skel, self.model, self.cube_mm = run, cfg, skel, model.eval(), cube_mm
         self.floor, self._recentre = floor_of(cfg), recentre
         self.recentring = recentring.read(run)  # where the re-centring passes crop, and how many (infer.recentring)
+        self.rough = recentring.read(run, rough=True)  # the same from starts no verifier vouched for
+        self.vouched_starts = recentring.vouched_starts(run)  # whether the run's rule was chosen on vouched starts
         self.target = Target.of(skel, cube_mm, cfg.gate_mm)
         self.centre = None if detector is None else CentreDetector.load(detector, self.target, backend)
         self.verifier = None if verifier is None else Verifier.load(verifier, self.target, backend)
@@ -332,7 +334,7 @@ class PoseEstimator:
             centre = self.centred(d, k, kp.mean(0).astype(np.float64))  # where crop_at would crop, without the crop
             p = float(v.probabilities(d, k, [centre])[0])
             if p >= v.threshold_for(prop):
-                return Detection(centre, plane=prop.plane, score=p)
+                return Detection(centre, plane=prop.plane, score=p, vouched=True)
         return refused
 
     def geometric(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
@@ -414,21 +416,31 @@ class PoseEstimator:
         d = check_depth(depth)
         return self.crop_at(d, as_intrinsics(intrinsics, d.shape), keypoints.mean(0).astype(np.float64))
 
+    def rule_for(self, det: Detection, given: bool = False) -> recentring.Recentring:
+        """The re-centring rule of a frame's start: the run's (:attr:`recentring`), unless it was chosen on
+        starts a verifier vouched for and this one's was not (a geometric detection, a blob of what moved:
+        then :attr:`rough`, chosen for starts a third of a cube off); a centre the caller ``given`` is good."""
+        return self.rough if self.vouched_starts and not (given or det.vouched) else self.recentring
+
     def recentred(self, frames: list[tuple[np.ndarray, Intrinsics]], crops: list[tuple[np.ndarray, np.ndarray]],
+                  rules: list[recentring.Recentring] | None = None,
                   para_first: bool = True) -> tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray, list[np.ndarray] | None]:
-        """From each frame's first crop (network input, centre), the network and up to :attr:`recentre`
-        re-centring passes (:meth:`recrop`); a frame's pass is its last once its crop moved less than the
-        rule's ``settle`` share of the cube from the one before (:class:`infer.recentring.Recentring`), and
-        only a last pass runs the whole network when ``para_first``. Returns the final crops, their
-        keypoints (B, T, 3) mm, and each frame's estimate of the pass before (None without passes)."""
-        passes, settle = self.recentre, self.recentring.settle * self.cube_mm
-        kps = list(self.predict_batch(crops, first=para_first and passes > 0))
-        if passes == 0:
+        """From each frame's first crop (network input, centre), the network and its rule's re-centring
+        passes (:meth:`recrop`; ``rules`` per frame, default the run's; their passes, or the estimator's
+        ``recentre`` when given); a frame's pass is its last once its crop moved less than the rule's
+        ``settle`` share of the cube from the one before (:class:`infer.recentring.Recentring`), and only a
+        last pass runs the whole network when ``para_first``. Returns the final crops, their keypoints
+        (B, T, 3) mm, and each frame's estimate of the pass before (None without passes)."""
+        rules = rules or [self.recentring] * len(crops)
+        passes = [rule.passes if self._recentre is None else self._recentre for rule in rules]
+        kps = list(self.predict_batch(crops, first=para_first and max(passes) > 0))
+        if max(passes) == 0:
             return crops, np.stack(kps), None
         crops, first, active = list(crops), [None] * len(crops), list(range(len(crops)))
-        for r in range(passes):
-            new = {j: self.recrop(*frames[j], kps[j]) for j in active}
-            last = [j for j in active if r == passes - 1 or np.linalg.norm(new[j][1] - crops[j][1]) < settle]
+        for r in range(max(passes)):
+            new = {j: self.recrop(*frames[j], kps[j], rules[j]) for j in active}
+            last = [j for j in active if r == passes[j] - 1
+                    or np.linalg.norm(new[j][1] - crops[j][1]) < rules[j].settle * self.cube_mm]
             more = [j for j in active if j not in set(last)]
             for group, para in ((last, False), (more, para_first)):
                 if group:
@@ -471,7 +483,8 @@ class PoseEstimator:
         if not found:
             return out
         frames = {i: prepared[i][3:] for i in found}
-        crops, kps, first = self.recentred([frames[i] for i in found], [prepared[i][:2] for i in found], para_first)
+        rules = [self.rule_for(prepared[i][2], ats[i] is not None) for i in found]
+        crops, kps, first = self.recentred([frames[i] for i in found], [prepared[i][:2] for i in found], rules, para_first)
         for j, i in enumerate(found):
             plane = prepared[i][2].plane
             if self.verifier is not None:  # how likely the cube holds the object: the detection's, or at the crop

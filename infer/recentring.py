@@ -12,7 +12,7 @@ Measured (mean mm over frames found right, seq, detect_val / test_full / 400 mor
 the mouse 9.19 / 12.88 / 7.75 with training's rule, 7.77 / 9.92 / 6.60 with 1 step and pull 0.5; the
 fish 4.17 / 4.31 / 4.23, and 3.07 / 2.90 / 3.07 at the centroid itself (pull 0); the hand's best is
 training's rule (24.74 / 28.35 / 26.50). So no one rule fits every object: :func:`calibrate` picks
-the lowest mean on a validation split and saves it in the run folder (:data:`FILE`), which
+on a validation split and saves its choice in the run folder (:data:`FILE`), which
 :class:`infer.estimator.PoseEstimator` then uses; without the file, training's rule and one pass.
 
 How many passes is chosen with the rule (:data:`MAX_PASSES`; one more only where it lowers the mean by
@@ -24,6 +24,16 @@ sequences 2.32 / 1.96 / 1.54; the hand's detect_val 23.50 / 23.83 / 23.52, test_
 23.10. A detection 20-50 mm off is pulled only part of the way by one pass (the mouse's rule moves the
 crop half-way), and the crop centre's mean distance to the keypoint centroid falls with each pass (the
 mouse's test_full 22.2 -> 13.9 -> 12.9 mm).
+
+A rule chosen so fits the starts it was chosen on, the verifier's detections, and can fail from rougher ones:
+the mouse's pick of 1 step at pull 0.5 and 2 passes, 0.03 mm better on detect_val than its runner-up, took its
+sequences' geometric detections with their median as background from 2.74 to 9.38 mm over found frames (starts
+50 mm off, which one pass at half the pull does not bring back). So :func:`calibrate` weighs every rule also from
+the same starts a third of a cube off (:data:`OFFSET`) and with passes that settle (:attr:`Recentring.settle`: a
+pass whose crop moved less than that share of the cube is the last, so a good start costs one pass and a bad
+one more), and keeps two: the run's rule for the starts it was chosen on, and a rough one for starts no verifier
+vouched for (:meth:`infer.estimator.PoseEstimator.rule_for`), each the fewest passes within :data:`PASS_GAIN` of
+the lowest mean on its starts (:func:`choose`).
 """
 
 from __future__ import annotations
@@ -89,15 +99,23 @@ TRAINING = Recentring()  # training's crops: two steps, all the way
 CANDIDATES = (TRAINING, Recentring(1, 1.0), Recentring(2, 0.5), Recentring(1, 0.5), Recentring(1, 0.0))
 
 
-def read(run: Path) -> Recentring:
-    """The run's chosen rule (:data:`FILE`), or :data:`TRAINING` when it has none."""
+def read(run: Path, rough: bool = False) -> Recentring:
+    """The run's chosen rule (:data:`FILE`), or :data:`TRAINING` when it has none; ``rough``: the one
+    chosen for starts no verifier vouched for (a file from before it: the one rule)."""
     path = Path(run) / FILE
     if not path.is_file():
         return TRAINING
     raw = json.loads(path.read_text())
     if raw.get("format") != FORMAT:
         raise ValueError(f"{path}: format {raw.get('format')!r}, expected {FORMAT!r}")
-    return load(Recentring, raw.get("chosen", {}), str(path))
+    return load(Recentring, raw.get("rough", raw.get("chosen", {})) if rough else raw.get("chosen", {}), str(path))
+
+
+def vouched_starts(run: Path) -> bool:
+    """Whether the run's rule (:func:`read`) was chosen on detections a verifier vouched for, so that
+    other starts take the rough one (a file from before this: no)."""
+    path = Path(run) / FILE
+    return path.is_file() and json.loads(path.read_text()).get("starts") == "vouched"
 
 
 def start_offset(i: int, cube_mm: float, offset_cubes: float) -> np.ndarray:
@@ -177,9 +195,10 @@ def options(candidates: tuple[Recentring, ...] = CANDIDATES, passes: int = MAX_P
 
 def calibrate(est: PoseEstimator, folder: Path, keypoints: list[int],
               candidates: tuple[Recentring, ...] = CANDIDATES, passes: int = MAX_PASSES) -> dict[str, Any]:
-    """The rule (:func:`options`) of :func:`choose` on ``folder``: its mean over the detections' starts
-    and over the same starts :data:`OFFSET` cubes off (:func:`chains`), the passes it uses from the
-    detections'; written to the run folder (:data:`FILE`) with every option's figures; returned as written."""
+    """Of every option (:func:`options`), by :func:`choose` on ``folder`` (:func:`chains`): the rule for
+    the estimator's own detections (their starts), and the rule for rough starts (the same starts
+    :data:`OFFSET` cubes off: a geometric detection, a blob of what moved); written to the run folder
+    (:data:`FILE`) with every option's figures; returned as written."""
     err, moves = chains(est, folder, keypoints, candidates, passes)
     if len(err) == 0:
         raise ValueError(f"{folder}: no frame with the object was detected right; cannot choose a re-centring")
@@ -191,9 +210,11 @@ def calibrate(est: PoseEstimator, folder: Path, keypoints: list[int],
         e_off, used_off = settled(err_off[:, j], moves_off[:, j], rule.passes, rule.settle)
         rows.append((rule, {"mean_mm": float(e.mean()), "median_mm": float(np.median(e)), "passes_used": float(used.mean()),
                             "mean_mm_offset": float(e_off.mean()), "passes_used_offset": float(used_off.mean())}))
-    pooled = np.array([(r["mean_mm"] + r["mean_mm_offset"]) / 2 for _, r in rows])
-    best = choose(pooled, np.array([r["passes_used"] for _, r in rows]))
-    out = {"format": FORMAT, "chosen": asdict(rows[best][0]), "split": str(folder), "frames": len(err), "offset_cubes": OFFSET,
-           "candidates": [{**asdict(rule), **r} for rule, r in rows]}
+    figure = {key: np.array([r[key] for _, r in rows]) for key in ("mean_mm", "passes_used", "mean_mm_offset", "passes_used_offset")}
+    best = choose(figure["mean_mm"], figure["passes_used"])
+    rough = choose(figure["mean_mm_offset"], figure["passes_used_offset"])
+    out = {"format": FORMAT, "chosen": asdict(rows[best][0]), "rough": asdict(rows[rough][0]),
+           "starts": "any" if est.verifier is None else "vouched", "split": str(folder), "frames": len(err),
+           "offset_cubes": OFFSET, "candidates": [{**asdict(rule), **r} for rule, r in rows]}
     save_json(Path(est.run) / FILE, out)
     return out

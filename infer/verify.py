@@ -116,4 +116,4 @@ class Verifier:
         if p[best] < thr:
             return Detection(None, f"{len(refined)} candidates, the likeliest ({prop.source}) {p[best]:.2f} below the "
                                    f"verifier's threshold {thr:.2f}: no object", score=float(p[best]))
-        return Detection(c, plane=prop.plane, score=float(p[best]))
+        return Detection(c, plane=prop.plane, score=float(p[best]), vouched=True)

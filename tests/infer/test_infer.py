@@ -315,12 +315,13 @@ def test_the_chosen_re_centring_is_the_one_whose_whole_pipeline_error_is_lowest(
             errs = [np.linalg.norm(est.estimate(split[i]["full"], _camera(split, i)).keypoints - split[i]["keypoints"], axis=-1).mean()
                     for i in range(len(split))]
             assert c["mean_mm"] == pytest.approx(np.mean(errs), abs=1e-3), rule.label
-    chosen = recentring.Recentring(**got["chosen"])
-    pooled = np.array([(c["mean_mm"] + c["mean_mm_offset"]) / 2 for c in got["candidates"]])
-    assert any(1 < c["passes_used"] < 3 for c in got["candidates"] if c["passes"] == 3 and c["settle"] == 0.02)  # frames that settle
-    keys = ("iters", "pull", "passes", "settle")
-    near = [c for c, m in zip(got["candidates"], pooled, strict=True) if m <= pooled.min() * (1 + recentring.PASS_GAIN)]
-    picked = next(c for c in got["candidates"] if {k: c[k] for k in keys} == got["chosen"])
-    assert picked in near and picked["passes_used"] == min(c["passes_used"] for c in near)  # the fewest passes near the lowest
+    chosen, keys = recentring.Recentring(**got["chosen"]), ("iters", "pull", "passes", "settle")
+    for what, mean, used in (("chosen", "mean_mm", "passes_used"), ("rough", "mean_mm_offset", "passes_used_offset")):
+        low = min(c[mean] for c in got["candidates"])
+        near = [c for c in got["candidates"] if c[mean] <= low * (1 + recentring.PASS_GAIN)]
+        picked = next(c for c in got["candidates"] if {k: c[k] for k in keys} == got[what])
+        assert picked in near and picked[used] == min(c[used] for c in near), what  # the fewest passes near the lowest mean
+    assert got["starts"] == "any"  # the tiny run has no verifier: its own detections are what the rule was chosen on
     assert PoseEstimator.load(run).recentring == chosen and PoseEstimator.load(run).recentre == chosen.passes
+    assert PoseEstimator.load(run).rough == recentring.Recentring(**got["rough"]) and not PoseEstimator.load(run).vouched_starts
     assert PoseEstimator.load(run, recentre=0).recentre == 0  # given, it wins over the run's

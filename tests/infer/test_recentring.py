@@ -66,3 +66,24 @@ def test_a_bad_file_is_a_one_line_error_naming_it(tmp_path: Path, raw: dict, err
     (tmp_path / recentring.FILE).write_text(json.dumps(raw))
     with pytest.raises(err, match=match):
         recentring.read(tmp_path)
+
+
+def test_starts_no_verifier_vouched_for_take_the_rough_rule_only_where_the_run_s_was_chosen_on_vouched_ones(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    from infer.detect import Detection
+    from infer.estimator import PoseEstimator
+
+    main, rough = Recentring(1, 0.5, 2), Recentring(2, 1.0, 3, 0.02)
+    (tmp_path / recentring.FILE).write_text(json.dumps({"format": recentring.FORMAT, "chosen": {"iters": 1, "pull": 0.5, "passes": 2}}))
+    assert recentring.read(tmp_path, rough=True) == main and not recentring.vouched_starts(tmp_path)  # a file from before
+    (tmp_path / recentring.FILE).write_text(json.dumps({"format": recentring.FORMAT, "chosen": {"iters": 1, "pull": 0.5, "passes": 2},
+                                                        "rough": {"iters": 2, "pull": 1.0, "passes": 3, "settle": 0.02}, "starts": "vouched"}))
+    assert recentring.read(tmp_path) == main and recentring.read(tmp_path, rough=True) == rough and recentring.vouched_starts(tmp_path)
+    est = SimpleNamespace(recentring=main, rough=rough, vouched_starts=True)
+    centre = np.array([0.0, 0.0, 700.0])
+    assert PoseEstimator.rule_for(est, Detection(centre, vouched=True)) == main
+    assert PoseEstimator.rule_for(est, Detection(centre)) == rough  # a geometric blob
+    assert PoseEstimator.rule_for(est, Detection(centre), given=True) == main  # a centre the caller knows
+    est.vouched_starts = False  # chosen on the estimator's own unverified detections: they are what it fits
+    assert PoseEstimator.rule_for(est, Detection(centre)) == main
