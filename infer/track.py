@@ -10,7 +10,7 @@ Per chunk of N frames (all steps batched or vectorised over the chunk):
 3. crop at the blob's refined centre of mass (training's centring: floor-band or depth-gated points
    in the cube), with the floor plane fitted on the frame as training's crops are (once per image cell);
 4. one network pass for the chunk, then ``TrackSettings.recentre`` passes (the run's by default) cropping around each estimate's
-   keypoint centroid (as :meth:`PoseEstimator.estimate_batch`);
+   keypoint centroid (as :meth:`PoseEstimator.estimate_batch`; a frame leaves them once its crop settles, by the run's rule);
 5. confidence: the fraction of keypoints that project onto foreground at their own depth; with a
    verifier (:mod:`infer.verify`), its probability that the cube holds the object where that is
    low (a fish too slow to leave the background), and its veto where a confident blob is clutter;
@@ -610,8 +610,8 @@ class Tracker:
     def _passes(self, frames: np.ndarray, idx: np.ndarray, guesses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(crop centres (m, 3), network inputs, keypoints (m, T, 3)) of frames ``idx`` from centres
         ``guesses``: the first crop as training's, then the re-centring passes by the run's rule
-        (infer.recentring), a frame leaving them once its next crop would move less than the rule's
-        ``settle`` share of the cube (its last estimate stands, as the estimator's would within that)."""
+        (infer.recentring), a frame's pass its last once its crop moved less than the rule's ``settle``
+        share of the cube from the one before (as :meth:`PoseEstimator.recentred`)."""
         rule, settle = self.est.recentring, self.est.recentring.settle * self.est.cube_mm
         with self.timer("crop"):
             centers = np.stack([self.refine(frames[i], c) for i, c in zip(idx, guesses, strict=True)])
@@ -622,14 +622,14 @@ class Tracker:
         for _ in range(self.s.recentre):
             with self.timer("crop"):
                 new = np.stack([rule.around(kps[a].mean(0), partial(self.refine, frames[idx[a]])) for a in active])
-                moving = np.linalg.norm(new - centers[active], axis=1) >= settle
-                active, new = active[moving], new[moving]
-                if not len(active):
-                    break
+                settled = np.linalg.norm(new - centers[active], axis=1) < settle
                 centers[active] = new
                 images[active] = np.stack([self.crop(frames[idx[a]], c) for a, c in zip(active, new, strict=True)])
             with self.timer("network"):
                 kps[active] = self.network(images[active], centers[active])
+            active = active[~settled]
+            if not len(active):
+                break
         return centers, images, kps
 
     def verify(self, frames: np.ndarray, idx: np.ndarray, centers: np.ndarray, conf: np.ndarray,

@@ -308,7 +308,7 @@ def test_the_chosen_re_centring_is_the_one_whose_whole_pipeline_error_is_lowest(
     assert got["frames"] == len(split)  # every tiny full frame holds the mouse and is found
     assert len(got["candidates"]) == len(recentring.options())
     for c in got["candidates"]:
-        if c["passes"] == 3 and c["settle"] == 0.02 or c["passes"] == 2 and c["settle"] == 0:  # 10 of 35 options: the test's time
+        if c["passes"] == 3 and c["settle"] == 0.02 or c["passes"] == 2 and c["settle"] == 0:  # 10 of 45 options: the test's time
             rule = recentring.Recentring(c["iters"], c["pull"], c["passes"], c["settle"])
             est.recentring = rule
             assert est.recentre == c["passes"]
@@ -316,11 +316,15 @@ def test_the_chosen_re_centring_is_the_one_whose_whole_pipeline_error_is_lowest(
                     for i in range(len(split))]
             assert c["mean_mm"] == pytest.approx(np.mean(errs), abs=1e-3), rule.label
     chosen, keys = recentring.Recentring(**got["chosen"]), ("iters", "pull", "passes", "settle")
-    for what, mean, used in (("chosen", "mean_mm", "passes_used"), ("rough", "mean_mm_offset", "passes_used_offset")):
-        low = min(c[mean] for c in got["candidates"])
-        near = [c for c in got["candidates"] if c[mean] <= low * (1 + recentring.PASS_GAIN)]
-        picked = next(c for c in got["candidates"] if {k: c[k] for k in keys} == got[what])
-        assert picked in near and picked[used] == min(c[used] for c in near), what  # the fewest passes near the lowest mean
+    low = min(c["mean_mm_offset"] for c in got["candidates"])
+    near = [c for c in got["candidates"] if c["mean_mm_offset"] <= low * (1 + recentring.PASS_GAIN)]
+    picked = next(c for c in got["candidates"] if {k: c[k] for k in keys} == got["rough"])
+    assert picked in near and picked["passes_used_offset"] == min(c["passes_used_offset"] for c in near)  # fewest passes near the lowest
+    mean = {(c["iters"], c["pull"], c["passes"]): c["mean_mm"] for c in got["candidates"] if c["settle"] == 0}
+    per_rule = {(r.iters, r.pull): recentring.fewest_passes(np.array([mean[(r.iters, r.pull, p + 1)] for p in range(recentring.MAX_PASSES)]))
+                for r in recentring.CANDIDATES}
+    assert chosen.settle == 0 and chosen.passes == per_rule[(chosen.iters, chosen.pull)]  # the run's rule: every pass, as before
+    assert mean[(chosen.iters, chosen.pull, chosen.passes)] == min(mean[(*r, p)] for r, p in per_rule.items())
     assert got["starts"] == "any"  # the tiny run has no verifier: its own detections are what the rule was chosen on
     assert PoseEstimator.load(run).recentring == chosen and PoseEstimator.load(run).recentre == chosen.passes
     assert PoseEstimator.load(run).rough == recentring.Recentring(**got["rough"]) and not PoseEstimator.load(run).vouched_starts

@@ -39,6 +39,14 @@ def test_a_frame_stops_at_the_first_pass_whose_crop_moved_less_than_the_settle_s
     assert recentring.settled(errors, moves, 3, 0.0)[1].tolist() == [3, 3, 3]  # no settle: every pass
 
 
+def test_one_more_pass_is_taken_only_where_it_lowers_the_mean_by_more_than_the_gain() -> None:
+    assert recentring.fewest_passes(np.array([8.63, 8.40, 8.25])) == 3  # each lowers it by 1.8-2.7%
+    assert recentring.fewest_passes(np.array([3.33, 3.29, 3.38])) == 2  # 1.2%, then higher
+    assert recentring.fewest_passes(np.array([23.50, 23.83, 23.52])) == 1
+    assert recentring.fewest_passes(np.array([10.0, 9.95, 9.5])) == 3  # measured against the best so far, not the last
+    assert recentring.fewest_passes(np.array([10.0, 9.95, 9.92])) == 1  # 0.5% and 0.8%: not worth a pass each
+
+
 def test_the_fewest_passes_within_the_gain_of_the_lowest_mean_are_chosen() -> None:
     means, used = np.array([25.7, 23.30, 23.45, 23.6]), np.array([1.0, 3.0, 1.14, 1.05])
     assert recentring.choose(means, used) == 2  # 23.45 is within 1% of 23.30 and uses 1.14 passes; 23.6 is not
@@ -48,7 +56,7 @@ def test_the_fewest_passes_within_the_gain_of_the_lowest_mean_are_chosen() -> No
 
 def test_calibrate_weighs_each_rule_at_each_number_of_passes_and_settles_only_with_several() -> None:
     opts = recentring.options()
-    assert len(opts) == len(recentring.CANDIDATES) * (1 + (recentring.MAX_PASSES - 1) * len(recentring.SETTLES))
+    assert len(opts) == len(recentring.CANDIDATES) * (1 + (recentring.MAX_PASSES - 1) * (1 + len(recentring.SETTLES)))
     assert all(o.settle == 0 for o in opts if o.passes == 1) and len(set(opts)) == len(opts)
     assert Recentring(1, 0.5, 3, 0.04).label == "1 step, pull 0.5, up to 3 passes, settled under 0.04 cube"
 

@@ -494,10 +494,10 @@ def test_the_command_line_sets_the_tracker_s_passes_and_the_session_records_them
         main(["track", str(folder / "recording.npy"), "--run", str(run), "--recentre", "4"])
 
 
-def test_a_frame_whose_crop_would_move_less_than_the_settle_share_leaves_the_passes(seq, run: Path) -> None:
-    """The oracle is the tracker itself: settled under a whole cube, no crop moves that far, so every frame
-    leaves before its first re-centring pass (as with none); settled under 0, every pass runs; in between,
-    more network rows than none and fewer than every pass."""
+def test_a_frame_whose_crop_moved_less_than_the_settle_share_leaves_the_passes(seq, run: Path) -> None:
+    """The oracle is the tracker itself: settled under a whole cube, no crop moves that far, so every frame's
+    first re-centring pass is its last (as with one pass); settled under 0, every pass runs; in between, more
+    network rows than one pass and fewer than every pass."""
     from dataclasses import replace
 
     from infer.track import Tracker
@@ -506,7 +506,7 @@ def test_a_frame_whose_crop_would_move_less_than_the_settle_share_leaves_the_pas
     est = PoseEstimator.load(run)
 
     def passes(recentre: int, settle: float) -> tuple[np.ndarray, int]:
-        est.recentring = replace(est.recentring, passes=max(recentre, 1), settle=settle)
+        est.recentring = replace(est.recentring, passes=recentre, settle=settle)
         tr = Tracker(est, rec.intrinsics, rec.frames[ABSENT[0]].astype(np.float32), TrackSettings(chunk=8, recentre=recentre))
         rows, network = [0], tr.network
 
@@ -517,9 +517,10 @@ def test_a_frame_whose_crop_would_move_less_than_the_settle_share_leaves_the_pas
         tr.network = counted
         return tr.track_chunk(rec.frames[:8])["keypoints_raw"], rows[0]
 
-    none, rows_none = passes(0, 0.0)
-    assert np.array_equal(passes(3, 1.0)[0], none, equal_nan=True) and passes(3, 1.0)[1] == rows_none
+    one, rows_one = passes(1, 0.0)
+    whole, rows_whole = passes(3, 1.0)
+    assert np.array_equal(whole, one, equal_nan=True) and rows_whole == rows_one
     every, rows_every = passes(3, 0.0)
     _, rows_some = passes(3, 0.02)
-    assert rows_none < rows_some < rows_every  # 8, 9 and 32 network rows when written
-    assert not np.array_equal(every, none, equal_nan=True)  # the passes do move these crops
+    assert rows_one < rows_some < rows_every, (rows_one, rows_some, rows_every)
+    assert not np.array_equal(every, one, equal_nan=True)  # the passes do move these crops
