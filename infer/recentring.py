@@ -34,7 +34,10 @@ pass whose crop moved less than that share of the cube is the last, so a good st
 one more), and keeps two: the run's rule for the starts it was chosen on (as before: every pass run, one more
 only where it lowers the mean by :data:`PASS_GAIN`), and a rough one for starts no verifier vouched for
 (:meth:`infer.estimator.PoseEstimator.rule_for`): the fewest passes within :data:`PASS_GAIN` of the lowest mean
-from the starts a third of a cube off (:func:`choose`). Settling passes for the run's rule too were tried: detect_val
+over the detections' starts and those a third of a cube off, together (:func:`choose`). Chosen on the far starts
+alone, the mouse's (1 step, pull 1, up to 3 passes settled under 0.02) took its sequences' geometric detections with
+their median from 9.38 to 2.48 mm but its held-out mazes' with the empty view from 18.61 to 21.06: a geometric detection
+with a background may be near. Settling passes for the run's rule too were tried: detect_val
 chose the mouse's 2 steps at half the pull, up to 3 passes settled under 0.04 cube (7.32 against 7.41 mm), and
 test_full went 6.63 -> 6.73 mm over found, the held-out mazes 9.98 -> 11.48, its sequences tracked 3.00 -> 4.44.
 """
@@ -211,9 +214,10 @@ def calibrate(est: PoseEstimator, folder: Path, keypoints: list[int],
               candidates: tuple[Recentring, ...] = CANDIDATES, passes: int = MAX_PASSES) -> dict[str, Any]:
     """On ``folder`` (:func:`chains`): the rule for the estimator's own detections, from their starts, per
     candidate its passes (:func:`fewest_passes`, every pass run) and then the lowest mean; and the rule for
-    rough starts (the same starts :data:`OFFSET` cubes off: a geometric detection, a blob of what moved), of
-    every option (:func:`options`, settling too) by :func:`choose`; written to the run folder (:data:`FILE`)
-    with every option's figures; returned as written."""
+    starts no verifier vouched for (a geometric detection, a blob of what moved: near or far), of every option
+    (:func:`options`, settling too) by :func:`choose` on the mean over the detections' starts and the same
+    starts :data:`OFFSET` cubes off; written to the run folder (:data:`FILE`) with every option's figures;
+    returned as written."""
     err, moves = chains(est, folder, keypoints, candidates, passes)
     if len(err) == 0:
         raise ValueError(f"{folder}: no frame with the object was detected right; cannot choose a re-centring")
@@ -230,7 +234,7 @@ def calibrate(est: PoseEstimator, folder: Path, keypoints: list[int],
     per_rule = [fixed[(c.iters, c.pull, fewest_passes(np.array([figure["mean_mm"][fixed[(c.iters, c.pull, p)]]
                                                                  for p in range(1, passes + 1)])))] for c in candidates]
     best = min(per_rule, key=lambda n: figure["mean_mm"][n])
-    rough = choose(figure["mean_mm_offset"], figure["passes_used_offset"])
+    rough = choose((figure["mean_mm"] + figure["mean_mm_offset"]) / 2, (figure["passes_used"] + figure["passes_used_offset"]) / 2)
     out = {"format": FORMAT, "chosen": asdict(rows[best][0]), "rough": asdict(rows[rough][0]),
            "starts": "any" if est.verifier is None else "vouched", "split": str(folder), "frames": len(err),
            "offset_cubes": OFFSET, "candidates": [{**asdict(rule), **r} for rule, r in rows]}

@@ -316,10 +316,13 @@ def test_the_chosen_re_centring_is_the_one_whose_whole_pipeline_error_is_lowest(
                     for i in range(len(split))]
             assert c["mean_mm"] == pytest.approx(np.mean(errs), abs=1e-3), rule.label
     chosen, keys = recentring.Recentring(**got["chosen"]), ("iters", "pull", "passes", "settle")
-    low = min(c["mean_mm_offset"] for c in got["candidates"])
-    near = [c for c in got["candidates"] if c["mean_mm_offset"] <= low * (1 + recentring.PASS_GAIN)]
+    def both(c: dict, key: str) -> float:  # over the detections' starts and those 1/3 cube off
+        return (c[key] + c[f"{key}_offset"]) / 2
+
+    low = min(both(c, "mean_mm") for c in got["candidates"])
+    near = [c for c in got["candidates"] if both(c, "mean_mm") <= low * (1 + recentring.PASS_GAIN)]
     picked = next(c for c in got["candidates"] if {k: c[k] for k in keys} == got["rough"])
-    assert picked in near and picked["passes_used_offset"] == min(c["passes_used_offset"] for c in near)  # fewest passes near the lowest
+    assert picked in near and both(picked, "passes_used") == min(both(c, "passes_used") for c in near)  # fewest passes near the lowest
     mean = {(c["iters"], c["pull"], c["passes"]): c["mean_mm"] for c in got["candidates"] if c["settle"] == 0}
     per_rule = {(r.iters, r.pull): recentring.fewest_passes(np.array([mean[(r.iters, r.pull, p + 1)] for p in range(recentring.MAX_PASSES)]))
                 for r in recentring.CANDIDATES}
