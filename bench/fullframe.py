@@ -93,9 +93,10 @@ DETECT_FRAMES = {"mouse": (6000, 900, 11), "fish": (1500, 600, 21), "hand": (150
 # 87; the sequences 118, 116 -> 117 of 118), nor the hand's (78, 76 -> 77 of 90, and 1 of 10 empty frames reported against 0;
 # the sequences 97 of 97 by all three), so they keep one network.
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
-VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made from nothing for these figures, on a machine "
-                 "that had none, each object's steps and then its measurements in one invocation (the mouse and the fish in "
-                 "one, the hand in a second; each step's commit and time are in `results/fullframe/steps.json`).")
+VERIFIER_RUNS = ("The mouse's and the fish's data, pose runs, detector and verifier were made from nothing for these figures "
+                 "(one invocation with `--no-measure`, on a machine that had none of them), the hand's are those the earlier "
+                 "invocation made from nothing; every run's re-centring was then chosen again and every object measured in one "
+                 "invocation (`--resume`; each step's commit and time are in `results/fullframe/steps.json`).")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
