@@ -419,7 +419,7 @@ class PoseEstimator:
     def rule_for(self, det: Detection, given: bool = False) -> recentring.Recentring:
         """The re-centring rule of a frame's start: the run's (:attr:`recentring`), unless it was chosen on
         starts a verifier vouched for and this one's was not (a geometric detection, a blob of what moved:
-        then :attr:`rough`, chosen for starts a third of a cube off); a centre the caller ``given`` is good."""
+        then :attr:`rough`, chosen over near starts and far ones); a centre the caller ``given`` is good."""
         return self.rough if self.vouched_starts and not (given or det.vouched) else self.recentring
 
     def recentred(self, frames: list[tuple[np.ndarray, Intrinsics]], crops: list[tuple[np.ndarray, np.ndarray]],

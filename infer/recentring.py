@@ -170,13 +170,6 @@ def chains(est: PoseEstimator, folder: Path, keypoints: list[int], candidates: t
     return np.array(rows).reshape(shape), np.array(moves).reshape(shape)
 
 
-def errors_by_rule(est: PoseEstimator, folder: Path, keypoints: list[int],
-                   candidates: tuple[Recentring, ...] = CANDIDATES, passes: int = MAX_PASSES,
-                   offset_cubes: float = 0.0) -> np.ndarray:
-    """The errors (F, C, P) mm of :func:`chains`."""
-    return chains(est, folder, keypoints, candidates, passes, offset_cubes)[0]
-
-
 def settled(errors: np.ndarray, moves: np.ndarray, passes: int, settle: float) -> tuple[np.ndarray, np.ndarray]:
     """Per frame the error and the passes used (1-based) of one rule from its :func:`chains` (F, P): the
     first pass whose crop moved less than ``settle`` cubes is the last, else pass ``passes``."""
