@@ -369,9 +369,10 @@ def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
                 entry["tracking_geometric"] = tracking(run, root / "sequences", crop["keypoints"], repeat=0, detection="geometric")
             if (root / "recording").is_dir():
                 entry["recording"] = tracking(run, root / "recording", crop["keypoints"], repeat=1)
-        entry["recentring"] = recentring.read(run).label  # the rule its re-centring passes used (infer.recentring)
-        if recentring.vouched_starts(run):  # and the one from starts no verifier vouched for (geometric detections)
-            entry["recentring_rough"] = recentring.read(run, rough=True).label
+        own, rough, vouched = recentring.read_rules(run)  # the rules its re-centring passes used (infer.recentring)
+        entry["recentring"] = own.label
+        if vouched:  # and the one from starts no verifier vouched for (geometric detections)
+            entry["recentring_rough"] = rough.label
         res[method] = entry
     return res
 
@@ -391,7 +392,8 @@ def recentring_sentence(all_res: dict[str, dict[str, Any]]) -> str:
                      for obj, r in rules.items())
     return ("The re-centring passes crop by each pose run's rule, chosen with their number on `detect_val` (`infer recentre`, "
             f"`infer.recentring`; training's is {TRAINING.label}), and where the verifier's detections chose it, a rule "
-            f"for rough starts (a third of a cube off), which geometric detections take: {each}. ")
+            f"for rough starts, chosen over those starts and the same a third of a cube off, which geometric detections "
+            f"take: {each}. ")
 
 
 def _f(x: float | None, nd: int = 2) -> str:

@@ -216,9 +216,9 @@ class PoseEstimator:
                  detector: Path | None = None, verifier: Path | None = None, backend: str = "onnxruntime"):
         self.run, self.cfg, self.skel, self.model, self.cube_mm = run, cfg, skel, model.eval(), cube_mm
         self.floor, self._recentre = floor_of(cfg), recentre
-        self.recentring = recentring.read(run)  # where the re-centring passes crop, and how many (infer.recentring)
-        self.rough = recentring.read(run, rough=True)  # the same from starts no verifier vouched for
-        self.vouched_starts = recentring.vouched_starts(run)  # whether the run's rule was chosen on vouched starts
+        # where the re-centring passes crop and how many (infer.recentring); the same from starts no verifier vouched
+        # for; whether the run's own rule was chosen on vouched starts
+        self.recentring, self.rough, self.vouched_starts = recentring.read_rules(run)
         self.target = Target.of(skel, cube_mm, cfg.gate_mm)
         self.centre = None if detector is None else CentreDetector.load(detector, self.target, backend)
         self.verifier = None if verifier is None else Verifier.load(verifier, self.target, backend)
@@ -441,7 +441,8 @@ class PoseEstimator:
             new = {j: self.recrop(*frames[j], kps[j], rules[j]) for j in active}
             last = [j for j in active if r == passes[j] - 1
                     or np.linalg.norm(new[j][1] - crops[j][1]) < rules[j].settle * self.cube_mm]
-            more = [j for j in active if j not in set(last)]
+            done = set(last)
+            more = [j for j in active if j not in done]
             for group, para in ((last, False), (more, para_first)):
                 if group:
                     got = self.predict_batch([new[j] for j in group], first=para)

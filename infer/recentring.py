@@ -105,23 +105,29 @@ TRAINING = Recentring()  # training's crops: two steps, all the way
 CANDIDATES = (TRAINING, Recentring(1, 1.0), Recentring(2, 0.5), Recentring(1, 0.5), Recentring(1, 0.0))
 
 
-def read(run: Path, rough: bool = False) -> Recentring:
-    """The run's chosen rule (:data:`FILE`), or :data:`TRAINING` when it has none; ``rough``: the one
-    chosen for starts no verifier vouched for (a file from before it: the one rule)."""
+def read_rules(run: Path) -> tuple[Recentring, Recentring, bool]:
+    """The run's rules from its file (:data:`FILE`), read once: (its own, the one for starts no verifier
+    vouched for, whether its own was chosen on vouched starts). Without the file :data:`TRAINING` for
+    both; a file from before the rough rule: its one rule for both, not chosen on vouched starts."""
     path = Path(run) / FILE
     if not path.is_file():
-        return TRAINING
+        return TRAINING, TRAINING, False
     raw = json.loads(path.read_text())
     if raw.get("format") != FORMAT:
         raise ValueError(f"{path}: format {raw.get('format')!r}, expected {FORMAT!r}")
-    return load(Recentring, raw.get("rough", raw.get("chosen", {})) if rough else raw.get("chosen", {}), str(path))
+    own = load(Recentring, raw.get("chosen", {}), str(path))
+    rough = load(Recentring, raw["rough"], str(path)) if "rough" in raw else own
+    return own, rough, raw.get("starts") == "vouched"
+
+
+def read(run: Path, rough: bool = False) -> Recentring:
+    """The run's chosen rule (:func:`read_rules`); ``rough``: the one for starts no verifier vouched for."""
+    return read_rules(run)[1 if rough else 0]
 
 
 def vouched_starts(run: Path) -> bool:
-    """Whether the run's rule (:func:`read`) was chosen on detections a verifier vouched for, so that
-    other starts take the rough one (a file from before this: no)."""
-    path = Path(run) / FILE
-    return path.is_file() and json.loads(path.read_text()).get("starts") == "vouched"
+    """Whether the run's rule was chosen on detections a verifier vouched for (:func:`read_rules`)."""
+    return read_rules(run)[2]
 
 
 def start_offset(i: int, cube_mm: float, offset_cubes: float) -> np.ndarray:

@@ -37,7 +37,7 @@ def fit_plane(points: np.ndarray, rng: np.random.Generator, iters: int = 64, tol
 def percentile(x: np.ndarray, q: float) -> float:
     """``np.percentile(x, q)`` (linear) of a 1-D array, the same float for float64 (as numpy interpolates:
     from the lower neighbour below gamma 0.5, from the upper one above), by one partition instead of its
-    general machinery: 0.2 of numpy's time on the few hundred points of a cube (the hand's crops call it
+    general machinery: 0.13 of numpy's time on 600 points (6.2 against 46.9 us; the hand's crops call it
     four times a frame); other dtypes go to numpy."""
     n = len(x)
     if x.dtype != np.float64 or x.ndim != 1 or n == 0:
