@@ -98,12 +98,15 @@ def _recentre(args: argparse.Namespace) -> int:
     got = recentring.calibrate(est, args.split, metrics.table_keypoints(est.skel)[1])
     for c in got["candidates"]:
         rule = recentring.Recentring(c["iters"], c["pull"], c["passes"], c["settle"])
+        geo = (f", from the geometric detector's {c['mean_mm_geometric']:7.2f} mm ({c['passes_used_geometric']:.2f})"
+               if "mean_mm_geometric" in c else "")
         print(f"{rule.label:58s} mean {c['mean_mm']:7.2f} mm ({c['passes_used']:.2f} passes), "
-              f"from starts 1/3 cube off {c['mean_mm_offset']:7.2f} mm ({c['passes_used_offset']:.2f})")
+              f"from starts 1/3 cube off {c['mean_mm_offset']:7.2f} mm ({c['passes_used_offset']:.2f}){geo}")
     chosen, rough = recentring.Recentring(**got["chosen"]), recentring.Recentring(**got["rough"])
     which = " (those no verifier vouched for)" if got["starts"] == "vouched" else ""
     print(f"{args.run}: re-centring {chosen.label}; from rough starts{which} {rough.label}, "
-          f"on {got['frames']} frames of {args.split} -> {args.run / recentring.FILE}")
+          f"on {got['frames']} frames of {args.split} ({got['frames_geometric']} found right by the geometric detector) "
+          f"-> {args.run / recentring.FILE}")
     return 0
 
 

@@ -34,8 +34,11 @@ pass whose crop moved less than that share of the cube is the last, so a good st
 one more), and keeps two: the run's rule for the starts it was chosen on (as before: every pass run, one more
 only where it lowers the mean by :data:`PASS_GAIN`), and a rough one for starts no verifier vouched for
 (:meth:`infer.estimator.PoseEstimator.rule_for`): the fewest passes within :data:`PASS_GAIN` of the lowest mean
-over the detections' starts and those a third of a cube off, together (:func:`choose`). Chosen on the far starts
-alone, the mouse's (1 step, pull 1, up to 3 passes settled under 0.02) took its sequences' geometric detections with
+over three sets of starts together (:data:`STARTS`, :func:`choose`): the detections', those a third of a cube off,
+and the geometric detector's own. Without the third, the fish's rough rule (2 steps at half the pull, up to 3 passes)
+took its sequences' geometric detections without a background to 2.14 mm over found frames, where its own rule (the
+centroid) gave 1.64; with it, the centroid up to 3 passes settled under 0.02 cube: 1.43 (with their median as
+background 3.24 -> 2.55). Chosen on the far starts alone, the mouse's (1 step, pull 1, up to 3 passes settled under 0.02) took its sequences' geometric detections with
 their median from 9.38 to 2.48 mm but its held-out mazes' with the empty view from 18.61 to 21.06: a geometric detection
 with a background may be near. Settling passes for the run's rule too were tried: detect_val
 chose the mouse's 2 steps at half the pull, up to 3 passes settled under 0.04 cube (7.32 against 7.41 mm), and
@@ -141,12 +144,13 @@ def start_offset(i: int, cube_mm: float, offset_cubes: float) -> np.ndarray:
 
 
 def chains(est: PoseEstimator, folder: Path, keypoints: list[int], candidates: tuple[Recentring, ...] = CANDIDATES,
-           passes: int = MAX_PASSES, offset_cubes: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+           passes: int = MAX_PASSES, offset_cubes: float = 0.0, geometric: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Per frame of ``folder`` where the estimator's detection is right (within half a cube of the true
     centre) and per candidate rule, after each of 1..``passes`` re-centring passes: the mean keypoint error
     (F, C, P) mm and how far that pass's crop moved from the one before (F, C, P) in cubes; the first
     pass, and every pass but the last as para alone, as :meth:`~infer.estimator.PoseEstimator.estimate_batch`
-    runs them; ``offset_cubes``: each start moved that far off the detection (:func:`start_offset`)."""
+    runs them; ``offset_cubes``: each start moved that far off the detection (:func:`start_offset`); ``geometric``:
+    the geometric detector's detections (no background) instead of the estimator's own."""
     from infer.estimator import check_depth
     from infer.fullframe_eval import frame_intrinsics
     from synth.shards import Split
@@ -157,7 +161,7 @@ def chains(est: PoseEstimator, folder: Path, keypoints: list[int], candidates: t
         if not bool(s["present"]):
             continue
         k, d, truth = frame_intrinsics(split, s), check_depth(s["full"]), np.asarray(s["keypoints"], np.float64)
-        det = est.detect(d, k)
+        det = est.geometric(d, k) if geometric else est.detect(d, k)
         if not det.found or np.linalg.norm(det.center - np.asarray(s["center"], np.float64)) > 0.5 * est.cube_mm:
             continue
         crop = est.crop_at(d, k, det.center + start_offset(i, est.cube_mm, offset_cubes), det.plane, iters=1)
@@ -209,33 +213,47 @@ def options(candidates: tuple[Recentring, ...] = CANDIDATES, passes: int = MAX_P
             for t in ((0.0, *SETTLES) if p > 1 else (0.0,))]
 
 
+STARTS = {"": {}, "_offset": {"offset_cubes": OFFSET}, "_geometric": {"geometric": True}}  # calibrate's sets of starts
+
+
+def option_figures(err: np.ndarray, moves: np.ndarray, rules: list[Recentring],
+                   candidates: tuple[Recentring, ...] = CANDIDATES) -> list[dict[str, float]]:
+    """Per option of ``rules`` its mean and median error (mm) and mean passes used over one set of starts'
+    :func:`chains` (F, C, P), the frames' passes settled by the option (:func:`settled`)."""
+    out = []
+    for rule in rules:
+        j = next(n for n, c in enumerate(candidates) if (c.iters, c.pull) == (rule.iters, rule.pull))
+        e, used = settled(err[:, j], moves[:, j], rule.passes, rule.settle)
+        out.append({"mean_mm": float(e.mean()), "median_mm": float(np.median(e)), "passes_used": float(used.mean())})
+    return out
+
+
 def calibrate(est: PoseEstimator, folder: Path, keypoints: list[int],
               candidates: tuple[Recentring, ...] = CANDIDATES, passes: int = MAX_PASSES) -> dict[str, Any]:
     """On ``folder`` (:func:`chains`): the rule for the estimator's own detections, from their starts, per
     candidate its passes (:func:`fewest_passes`, every pass run) and then the lowest mean; and the rule for
     starts no verifier vouched for (a geometric detection, a blob of what moved: near or far), of every option
-    (:func:`options`, settling too) by :func:`choose` on the mean over the detections' starts and the same
-    starts :data:`OFFSET` cubes off; written to the run folder (:data:`FILE`) with every option's figures;
-    returned as written."""
+    (:func:`options`, settling too) by :func:`choose` on the mean over three sets of starts (:data:`STARTS`):
+    the detections', the same :data:`OFFSET` cubes off, and the geometric detector's own (where it found any
+    right); written to the run folder (:data:`FILE`) with every option's figures; returned as written."""
     err, moves = chains(est, folder, keypoints, candidates, passes)
     if len(err) == 0:
         raise ValueError(f"{folder}: no frame with the object was detected right; cannot choose a re-centring")
-    err_off, moves_off = chains(est, folder, keypoints, candidates, passes, OFFSET)
-    rows = []
-    for rule in options(candidates, passes):
-        j = next(n for n, c in enumerate(candidates) if (c.iters, c.pull) == (rule.iters, rule.pull))
-        e, used = settled(err[:, j], moves[:, j], rule.passes, rule.settle)
-        e_off, used_off = settled(err_off[:, j], moves_off[:, j], rule.passes, rule.settle)
-        rows.append((rule, {"mean_mm": float(e.mean()), "median_mm": float(np.median(e)), "passes_used": float(used.mean()),
-                            "mean_mm_offset": float(e_off.mean()), "passes_used_offset": float(used_off.mean())}))
-    figure = {key: np.array([r[key] for _, r in rows]) for key in ("mean_mm", "passes_used", "mean_mm_offset", "passes_used_offset")}
-    fixed = {(r.iters, r.pull, r.passes): n for n, (r, _) in enumerate(rows) if r.settle == 0}
-    per_rule = [fixed[(c.iters, c.pull, fewest_passes(np.array([figure["mean_mm"][fixed[(c.iters, c.pull, p)]]
-                                                                 for p in range(1, passes + 1)])))] for c in candidates]
-    best = min(per_rule, key=lambda n: figure["mean_mm"][n])
-    rough = choose((figure["mean_mm"] + figure["mean_mm_offset"]) / 2, (figure["passes_used"] + figure["passes_used_offset"]) / 2)
-    out = {"format": FORMAT, "chosen": asdict(rows[best][0]), "rough": asdict(rows[rough][0]),
+    rules, sets = options(candidates, passes), {"": (err, moves)}
+    for key, how in list(STARTS.items())[1:]:
+        sets[key] = chains(est, folder, keypoints, candidates, passes, **how)
+    figures = {key: option_figures(e, m, rules, candidates) for key, (e, m) in sets.items() if len(e)}  # geometric: maybe none right
+    rows = [(rule, {f"{name}{key}": f[n][name] for key, f in figures.items() for name in f[n]}) for n, rule in enumerate(rules)]
+    fixed = {(r.iters, r.pull, r.passes): n for n, r in enumerate(rules) if r.settle == 0}
+    mean = np.array([figures[""][n]["mean_mm"] for n in range(len(rules))])
+    per_rule = [fixed[(c.iters, c.pull, fewest_passes(np.array([mean[fixed[(c.iters, c.pull, p)]] for p in range(1, passes + 1)])))]
+                for c in candidates]
+    best = min(per_rule, key=lambda n: mean[n])
+    rough = choose(*(np.mean([[f[n][name] for n in range(len(rules))] for f in figures.values()], axis=0)
+                     for name in ("mean_mm", "passes_used")))
+    out = {"format": FORMAT, "chosen": asdict(rules[best]), "rough": asdict(rules[rough]),
            "starts": "any" if est.verifier is None else "vouched", "split": str(folder), "frames": len(err),
-           "offset_cubes": OFFSET, "candidates": [{**asdict(rule), **r} for rule, r in rows]}
+           "frames_geometric": len(sets["_geometric"][0]), "offset_cubes": OFFSET,
+           "candidates": [{**asdict(rule), **r} for rule, r in rows]}
     save_json(Path(est.run) / FILE, out)
     return out

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -302,6 +303,12 @@ def test_the_chosen_re_centring_is_the_one_whose_whole_pipeline_error_is_lowest(
     shutil.copytree(runs / "mouse" / "para-tiny", run)  # calibrate writes into the run folder
     folder = tiny_data / "mouse" / "test_full"
     est = PoseEstimator.load(run)
+
+    def own(d: np.ndarray, k, background=None, learned: bool = True):  # the estimator's own detections: not the geometric ones
+        g = est.geometric(d, k, background)
+        return replace(g, center=g.center + [6.0, -4.0, 0.0]) if learned and g.found else g
+
+    est.detect = own
     kps = list(range(est.skel.num_keypoints))
     got = recentring.calibrate(est, folder, kps)
     split = Split(folder)
@@ -315,9 +322,17 @@ def test_the_chosen_re_centring_is_the_one_whose_whole_pipeline_error_is_lowest(
             errs = [np.linalg.norm(est.estimate(split[i]["full"], _camera(split, i)).keypoints - split[i]["keypoints"], axis=-1).mean()
                     for i in range(len(split))]
             assert c["mean_mm"] == pytest.approx(np.mean(errs), abs=1e-3), rule.label
+    geo = [i for i in range(len(split)) if np.linalg.norm(est.geometric(split[i]["full"], _camera(split, i)).center
+                                                          - split[i]["center"]) <= 0.5 * est.cube_mm]
+    assert got["frames_geometric"] == len(geo) > 0
+    for c in got["candidates"][-2:]:  # from the geometric detector's starts: its own estimates (the centroid, 3 passes)
+        est.recentring = recentring.Recentring(c["iters"], c["pull"], c["passes"], c["settle"])
+        out = est.estimate_batch([split[i]["full"] for i in geo], [_camera(split, i) for i in geo], learned=False)
+        errs = [np.linalg.norm(e.keypoints - split[i]["keypoints"], axis=-1).mean() for e, i in zip(out, geo, strict=True)]
+        assert c["mean_mm_geometric"] == pytest.approx(np.mean(errs), abs=1e-3), est.recentring.label
     chosen, keys = recentring.Recentring(**got["chosen"]), ("iters", "pull", "passes", "settle")
-    def both(c: dict, key: str) -> float:  # over the detections' starts and those 1/3 cube off
-        return (c[key] + c[f"{key}_offset"]) / 2
+    def both(c: dict, key: str) -> float:  # over the detections' starts, those 1/3 cube off and the geometric detector's
+        return (c[key] + c[f"{key}_offset"] + c[f"{key}_geometric"]) / 3
 
     low = min(both(c, "mean_mm") for c in got["candidates"])
     near = [c for c in got["candidates"] if both(c, "mean_mm") <= low * (1 + recentring.PASS_GAIN)]
