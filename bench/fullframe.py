@@ -392,8 +392,8 @@ def recentring_sentence(all_res: dict[str, dict[str, Any]]) -> str:
                      for obj, r in rules.items())
     return ("The re-centring passes crop by each pose run's rule, chosen with their number on `detect_val` (`infer recentre`, "
             f"`infer.recentring`; training's is {TRAINING.label}), and where the verifier's detections chose it, a rule "
-            f"for rough starts, chosen over those starts and the same a third of a cube off, which geometric detections "
-            f"take: {each}. ")
+            f"for rough starts, chosen over those starts, the same a third of a cube off and the geometric detector's own, "
+            f"which geometric detections take: {each}. ")
 
 
 def _f(x: float | None, nd: int = 2) -> str:

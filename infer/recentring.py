@@ -38,8 +38,9 @@ over three sets of starts together (:data:`STARTS`, :func:`choose`): the detecti
 and the geometric detector's own. Without the third, the fish's rough rule (2 steps at half the pull, up to 3 passes)
 took its sequences' geometric detections without a background to 2.14 mm over found frames, where its own rule (the
 centroid) gave 1.64; with it, the centroid up to 3 passes settled under 0.02 cube: 1.43 (with their median as
-background 3.24 -> 2.55). Chosen on the far starts alone, the mouse's (1 step, pull 1, up to 3 passes settled under 0.02) took its sequences' geometric detections with
-their median from 9.38 to 2.48 mm but its held-out mazes' with the empty view from 18.61 to 21.06: a geometric detection
+background 2.96 -> 2.55, test_full's geometric rows 3.60-3.79 -> 3.32-3.43). Chosen on the far starts alone, the
+mouse's (1 step, pull 1, up to 3 passes settled under 0.02) took its sequences' geometric detections with their median
+from 9.38 to 2.48 mm but its held-out mazes' with the empty view from 18.61 to 21.06: a geometric detection
 with a background may be near. Settling passes for the run's rule too were tried: detect_val
 chose the mouse's 2 steps at half the pull, up to 3 passes settled under 0.04 cube (7.32 against 7.41 mm), and
 test_full went 6.63 -> 6.73 mm over found, the held-out mazes 9.98 -> 11.48, its sequences tracked 3.00 -> 4.44.
