@@ -40,13 +40,22 @@ from train.detector import (
 WINDOW_CELLS = 0.5  # the depth at a peak: over frame pixels within this many grid cells of it
 NEAR_QUANTILE = 25  # ... this percentile of their depths (the body, not the floor beside it)
 PEAK_CELLS = 2  # heatmap peaks (proposals) are local maxima over this many output cells around them
+# a peak's second centre (each_peak's ``second``, detectors without a depth head): the near surface of a wider window
+# under it, for a peak whose first centre lies on what is behind the object (the hand's test_full misses: peaks within
+# 35 px of the hand, centres 90-160 mm too far). Through the whole pipeline (seq, detect_val, no background; cost =
+# misses + 5 x (empty frames reported + wrong objects)): the hand 449 -> 460 right, wrong 2 -> 4, reported 1 -> 1, cost
+# 53 -> 50; the mouse 637 -> 639, 0, 0, cost 69 -> 67; the fish (a depth head) 453 -> 456, wrong 2 -> 4, cost 31 -> 36,
+# so not with a depth head. Windows tried on the misses alone (cells, percentile; vouched right / wrong): the hand's 40
+# (1, 25) 4/1, (2, 10) 8/2, (4, 10) 11/3, (4, 5) 11/4
+SECOND_WINDOW_CELLS = 4
+SECOND_QUANTILE = 10
 
 
 def centre_from_peak(depth_mm: np.ndarray, k: Intrinsics, uv: np.ndarray, radius_px: float,
-                     inward_mm: float) -> np.ndarray | None:
-    """The 3D centre (3,) mm under frame pixel ``uv`` (2,): back-projected at the
-    :data:`NEAR_QUANTILE` of the valid depths within ``radius_px`` of it, moved ``inward_mm`` along
-    the ray (keypoints lie that far beneath the surface the camera sees); None without depth there."""
+                     inward_mm: float, quantile: float = NEAR_QUANTILE) -> np.ndarray | None:
+    """The 3D centre (3,) mm under frame pixel ``uv`` (2,): back-projected at the ``quantile``
+    of the valid depths within ``radius_px`` of it, moved ``inward_mm`` along the ray (keypoints
+    lie that far beneath the surface the camera sees); None without depth there."""
     u, v = (int(round(float(c))) for c in uv)
     r = max(1, int(np.ceil(radius_px)))
     h, w = depth_mm.shape
@@ -54,7 +63,7 @@ def centre_from_peak(depth_mm: np.ndarray, k: Intrinsics, uv: np.ndarray, radius
     z = win[(win > DEPTH_RANGE_MM[0]) & (win < DEPTH_RANGE_MM[1])]
     if len(z) == 0:
         return None
-    d = float(np.percentile(z, NEAR_QUANTILE))
+    d = float(np.percentile(z, quantile))
     ray = np.array([(float(uv[0]) - k.cx) / k.fx, (float(uv[1]) - k.cy) / k.fy, 1.0])
     return ray * d + inward_mm * ray / np.linalg.norm(ray)
 
@@ -138,9 +147,11 @@ class CentreDetector:
         return list(self.each_peak(depth_mm, k, background, top, min_score))
 
     def each_peak(self, depth_mm: np.ndarray, k: Intrinsics, background: np.ndarray | None = None, top: int = 5,
-                  min_score: float = 0.02) -> Iterator[tuple[float, np.ndarray]]:
+                  min_score: float = 0.02, second: bool = False) -> Iterator[tuple[float, np.ndarray]]:
         """:meth:`peaks` one at a time, each 3D centre found only when asked for: a caller that stops
-        at the first peak it accepts (:meth:`infer.estimator.PoseEstimator.verified`) skips the rest."""
+        at the first peak it accepts (:meth:`infer.estimator.PoseEstimator.verified`) skips the rest;
+        ``second``: after each peak's centre, a second one under it at the near surface of a wider window
+        (:data:`SECOND_WINDOW_CELLS`, :data:`SECOND_QUANTILE`), asked for only when the first was not taken."""
         got = self.scored(depth_mm, k, background)
         if isinstance(got, str):
             return
@@ -155,6 +166,11 @@ class CentreDetector:
             c = self._centre(depth_mm, k, gm, depth_at(out, i, j, med, self.cfg), uv)
             if c is not None:
                 yield float(scores[n]), c
+            if second and not self.cfg.depth_head:  # a depth head's centre is the network's own depth, not a window's
+                c = centre_from_peak(depth_mm, k, uv, SECOND_WINDOW_CELLS * max(gm.sx, gm.sy), self.target.reach.depth,
+                                     SECOND_QUANTILE)
+                if c is not None:
+                    yield float(scores[n]), c
 
     def _centre(self, depth_mm: np.ndarray, k: Intrinsics, gm: GridMap, z: float | None, uv: np.ndarray) -> np.ndarray | None:
         """The 3D centre (3,) mm of a peak at frame pixel ``uv``: at depth ``z`` mm where the network

@@ -197,6 +197,9 @@ class Remembered:
         return self.last
 
 
+SECOND_CENTRES = True  # each heatmap peak refused also judged at a second centre (infer.centre_detector)
+
+
 class ParaPass(nn.Module):
     """A seq network's para estimate alone, on seq's crop: where the re-centring pass crops. Its
     keypoints' centroid is what that pass needs, and it costs a fraction of the stages."""
@@ -300,7 +303,8 @@ class PoseEstimator:
         v = self.verifier
         heat: list[tuple[np.ndarray, Proposal]] = []
         probs: list[float] = []
-        peaks = () if self.centre is None else self.centre.each_peak(d, k, background, v.cfg.top)  # each found when reached
+        peaks = () if self.centre is None else self.centre.each_peak(d, k, background, v.cfg.top,  # each found when reached
+                                                                     second=SECOND_CENTRES)
         for peak in (Proposal(c, "heatmap", s) for s, c in peaks):
             joined = distinct(heat + self.refined(d, k, [peak]), DISTINCT * self.cube_mm)
             if len(joined) == len(heat):  # empty, or the same candidate as an earlier peak

@@ -52,6 +52,22 @@ def test_centre_from_a_peak_is_the_back_projection_of_its_pixel_at_its_depth():
     assert centre_from_peak(np.zeros((480, 640), np.float32), K, np.array([5.0, 5.0]), 4.0, 0.0) is None
 
 
+def test_a_peak_beside_the_object_takes_its_second_centre_on_the_object_not_on_what_is_behind() -> None:
+    """A hand-sized plate at 500 mm before a wall at 900 and a peak 10 px off its edge: the first centre (half a grid
+    cell's window, the 25th percentile) lies on the wall, the second (the wider window's 10th percentile) on the plate;
+    both on the peak's ray (the oracle: the scene's depths and back-projection)."""
+    from infer.centre_detector import SECOND_QUANTILE, SECOND_WINDOW_CELLS
+
+    depth = np.full((480, 640), 900.0, np.float32)
+    depth[200:300, 250:330] = 500.0  # 80 x 100 px: about 70 x 88 mm at 500 mm
+    uv, cell = np.array([340.0, 250.0]), 8.0  # 10 px right of the plate; a grid cell of 8 px
+    first = centre_from_peak(depth, K, uv, 0.5 * cell, 20.0)
+    second = centre_from_peak(depth, K, uv, SECOND_WINDOW_CELLS * cell, 20.0, SECOND_QUANTILE)
+    ray = np.array([(uv[0] - K.cx) / K.fx, (uv[1] - K.cy) / K.fy, 1.0])
+    np.testing.assert_allclose(first, ray * 900 + 20 * ray / np.linalg.norm(ray), atol=1e-9)
+    np.testing.assert_allclose(second, ray * 500 + 20 * ray / np.linalg.norm(ray), atol=1e-9)
+
+
 def scene(rng: np.random.Generator, present: bool) -> tuple[np.ndarray, np.ndarray | None]:
     """A top view (camera :data:`SMALL`): floor at 650-850 mm, 1-3 wall tops (long, 10-25 mm wide,
     100-300 mm nearer), and with ``present`` an ellipsoid body 70-90 x 25-35 mm, 25 mm high; (depth
@@ -166,6 +182,10 @@ def test_peaks_are_torch_s_max_pooled_local_maxima(trained) -> None:
         np.testing.assert_allclose(got_heat, heat.numpy(), rtol=0, atol=1e-6)
         assert [tuple(c) for c in torch.nonzero(want).tolist()] == list(zip(rows.tolist(), cols.tolist(), strict=True))
         scores = [s for s, _ in det.each_peak(d, SMALL, top=50, min_score=0.02)]
+        pairs = list(det.each_peak(d, SMALL, top=50, min_score=0.02, second=True))  # each peak, then its second centre
+        assert not cfg.depth_head and [s for s, _ in pairs] == [s for s in scores for _ in range(2)]
+        for (_, a), (_, b) in zip(pairs[::2], pairs[1::2], strict=True):
+            np.testing.assert_allclose(project(SMALL, a), project(SMALL, b), atol=1e-6)  # on the peak's own ray
         assert scores == sorted(scores, reverse=True) and len(scores) <= int(want.sum())
         if scores:
             assert scores[0] == pytest.approx(float(heat.max()), abs=1e-6)

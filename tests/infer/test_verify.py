@@ -253,7 +253,7 @@ class _Proposers:
         self.located: list[float] = []  # the peaks whose 3D centre was asked for
         self.moves = moves or {}  # the pose network's estimate at a centre's x: its keypoints' centroid x (default: there)
 
-        def each_peak(d, k, bg, top):
+        def each_peak(d, k, bg, top, second=False):
             for x in peaks:
                 self.located.append(x)
                 yield 0.5, np.array([x, 0.0, 700.0])
