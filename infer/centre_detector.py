@@ -144,14 +144,15 @@ class CentreDetector:
               min_score: float = 0.02) -> list[tuple[float, np.ndarray]]:
         """Up to ``top`` local maxima of the heatmap (within :data:`PEAK_CELLS` output cells), the
         strongest first, as (score, 3D centre (3,) mm); scores below ``min_score`` left out."""
-        return list(self.each_peak(depth_mm, k, background, top, min_score))
+        return [(score, c) for score, c, _ in self.each_peak(depth_mm, k, background, top, min_score)]
 
     def each_peak(self, depth_mm: np.ndarray, k: Intrinsics, background: np.ndarray | None = None, top: int = 5,
-                  min_score: float = 0.02, second: bool = False) -> Iterator[tuple[float, np.ndarray]]:
-        """:meth:`peaks` one at a time, each 3D centre found only when asked for: a caller that stops
-        at the first peak it accepts (:meth:`infer.estimator.PoseEstimator.verified`) skips the rest;
-        ``second``: after each peak's centre, a second one under it at the near surface of a wider window
-        (:data:`SECOND_WINDOW_CELLS`, :data:`SECOND_QUANTILE`), asked for only when the first was not taken."""
+                  min_score: float = 0.02, second: bool = False) -> Iterator[tuple[float, np.ndarray, bool]]:
+        """:meth:`peaks` one at a time as (score, centre, whether it is a second centre), each 3D centre found only
+        when asked for: a caller that stops at the first peak it accepts
+        (:meth:`infer.estimator.PoseEstimator.verified`) skips the rest; ``second``: after each peak's centre, a
+        second one under it at the near surface of a wider window (:data:`SECOND_WINDOW_CELLS`,
+        :data:`SECOND_QUANTILE`), asked for only when the first was not taken."""
         got = self.scored(depth_mm, k, background)
         if isinstance(got, str):
             return
@@ -165,12 +166,12 @@ class CentreDetector:
             uv = gm.to_frame((np.array([j + dx, i + dy]) + 0.5) * OUT_STRIDE - 0.5)
             c = self._centre(depth_mm, k, gm, depth_at(out, i, j, med, self.cfg), uv)
             if c is not None:
-                yield float(scores[n]), c
+                yield float(scores[n]), c, False
             if second and not self.cfg.depth_head:  # a depth head's centre is the network's own depth, not a window's
                 c = centre_from_peak(depth_mm, k, uv, SECOND_WINDOW_CELLS * max(gm.sx, gm.sy), self.target.reach.depth,
                                      SECOND_QUANTILE)
                 if c is not None:
-                    yield float(scores[n]), c
+                    yield float(scores[n]), c, True
 
     def _centre(self, depth_mm: np.ndarray, k: Intrinsics, gm: GridMap, z: float | None, uv: np.ndarray) -> np.ndarray | None:
         """The 3D centre (3,) mm of a peak at frame pixel ``uv``: at depth ``z`` mm where the network

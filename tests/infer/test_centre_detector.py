@@ -181,10 +181,11 @@ def test_peaks_are_torch_s_max_pooled_local_maxima(trained) -> None:
         got_heat, (rows, cols) = local_peaks(logits.numpy(), r, 0.02)
         np.testing.assert_allclose(got_heat, heat.numpy(), rtol=0, atol=1e-6)
         assert [tuple(c) for c in torch.nonzero(want).tolist()] == list(zip(rows.tolist(), cols.tolist(), strict=True))
-        scores = [s for s, _ in det.each_peak(d, SMALL, top=50, min_score=0.02)]
+        scores = [s for s, _, _ in det.each_peak(d, SMALL, top=50, min_score=0.02)]
         pairs = list(det.each_peak(d, SMALL, top=50, min_score=0.02, second=True))  # each peak, then its second centre
-        assert not cfg.depth_head and [s for s, _ in pairs] == [s for s in scores for _ in range(2)]
-        for (_, a), (_, b) in zip(pairs[::2], pairs[1::2], strict=True):
+        assert not cfg.depth_head and [s for s, _, _ in pairs] == [s for s in scores for _ in range(2)]
+        assert [two for _, _, two in pairs] == [False, True] * len(scores)
+        for (_, a, _), (_, b, _) in zip(pairs[::2], pairs[1::2], strict=True):
             np.testing.assert_allclose(project(SMALL, a), project(SMALL, b), atol=1e-6)  # on the peak's own ray
         assert scores == sorted(scores, reverse=True) and len(scores) <= int(want.sum())
         if scores:

@@ -249,16 +249,16 @@ class _Proposers:
     refined, verified, rescued = PoseEstimator.refined, PoseEstimator.verified, PoseEstimator.rescued
 
     def __init__(self, peaks: list[float], blob: float | None, probs: dict[float, float],
-                 moves: dict[float, float] | None = None):
+                 moves: dict[float, float] | None = None, seconds: tuple[float, ...] = ()):
         self.located: list[float] = []  # the peaks whose 3D centre was asked for
         self.moves = moves or {}  # the pose network's estimate at a centre's x: its keypoints' centroid x (default: there)
 
         def each_peak(d, k, bg, top, second=False):
             for x in peaks:
                 self.located.append(x)
-                yield 0.5, np.array([x, 0.0, 700.0])
+                yield 0.5, np.array([x, 0.0, 700.0]), x in seconds  # ``seconds``: a peak's second centres
 
-        self.centre = SimpleNamespace(each_peak=each_peak, peaks=lambda d, k, bg, top: list(each_peak(d, k, bg, top)))
+        self.centre = SimpleNamespace(each_peak=each_peak, peaks=lambda d, k, bg, top: [(a, b) for a, b, _ in each_peak(d, k, bg, top)])
         self.blob = Detection(None if blob is None else np.array([blob, 0.0, 700.0]), "no blob")
         self.verifier, self.geometric_calls = _ByX(probs), 0
 
@@ -278,6 +278,20 @@ class _Proposers:
     def geometric(self, d, k, background=None) -> Detection:
         self.geometric_calls += 1
         return self.blob
+
+
+@pytest.mark.parametrize("prob, found_x, calls", [
+    (0.93, None, 1),  # over the threshold 0.9 but not half-way to 1: refused, and no candidate for the verifier's choice
+    (0.97, 40.0, 0),  # surer: taken as a peak's centre is
+])
+def test_a_second_centre_is_taken_only_where_the_verifier_is_surer_of_it(prob: float, found_x: float | None, calls: int) -> None:
+    from infer.estimator import SECOND_MARGIN
+
+    assert 0.9 + SECOND_MARGIN * 0.1 == pytest.approx(0.95)
+    est = _Proposers([0.0, 40.0], None, {0.0: 0.2, 40.0: prob}, seconds=(40.0,))
+    got = est.verified(np.zeros((8, 8), np.float32), SMALL)
+    assert est.geometric_calls == calls and got.found == (found_x is not None)
+    assert found_x is None or got.center[0] == found_x
 
 
 @pytest.mark.parametrize("peaks, blob, probs, found_x, calls", [
