@@ -579,6 +579,8 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "Detection: *geometric* is `infer.detect` alone; *proposals + verifier* "
              "is `infer.verify`: the learned centre detector (`train.detector`, 6000 steps on the `detect_train` full frames, 20% "
              "without the object) proposes its 5 strongest peaks, judged strongest first by the verifier (`train.verifier`, "
+             "each refused one judged again at a second centre, the near surface of a wider window under it, where the detector "
+             "has no depth head, and taken only where the verifier is half-way surer from its threshold to 1; "
              "2000 steps on proposals mined from the same frames, the mouse's 10000 at width 24 from its 6000 detect_train "
              "frames, of which its detector saw the first 2000; thresholds chosen on `detect_val`); "
              "only when it vouches for none does the geometric blob join them, and it picks one; when it vouches for none of them, "
