@@ -44,9 +44,10 @@ PEAK_CELLS = 2  # heatmap peaks (proposals) are local maxima over this many outp
 # under it, for a peak whose first centre lies on what is behind the object (the hand's test_full misses: peaks within
 # 35 px of the hand, centres 90-160 mm too far). Through the whole pipeline (seq, detect_val, no background; cost =
 # misses + 5 x (empty frames reported + wrong objects)): the hand 449 -> 460 right, wrong 2 -> 4, reported 1 -> 1, cost
-# 53 -> 50; the mouse 637 -> 639, 0, 0, cost 69 -> 67; the fish (a depth head) 453 -> 456, wrong 2 -> 4, cost 31 -> 36,
-# so not with a depth head. Windows tried on the misses alone (cells, percentile; vouched right / wrong): the hand's 40
-# (1, 25) 4/1, (2, 10) 8/2, (4, 10) 11/3, (4, 5) 11/4
+# 53 -> 50 (with the estimator's SECOND_MARGIN: 459, 3, 1, cost 47); the mouse 637 -> 639, 0, 0, cost 69 -> 67 (either
+# way); the fish (a depth head) 453 -> 456, wrong 2 -> 4, cost 31 -> 36, so not with a depth head. Windows tried on the
+# misses alone (cells, percentile; vouched right / wrong): the hand's 40 (1, 25) 4/1, (2, 10) 8/2, (4, 10) 11/3, (4, 5)
+# 11/4; the mouse's 69 (4, 10) 4/0; the fish's 23 (1, 25) 7/0, (4, 10) 3/1
 SECOND_WINDOW_CELLS = 4
 SECOND_QUANTILE = 10
 
