@@ -129,11 +129,6 @@ def read(run: Path, rough: bool = False) -> Recentring:
     return read_rules(run)[1 if rough else 0]
 
 
-def vouched_starts(run: Path) -> bool:
-    """Whether the run's rule was chosen on detections a verifier vouched for (:func:`read_rules`)."""
-    return read_rules(run)[2]
-
-
 def start_offset(i: int, cube_mm: float, offset_cubes: float) -> np.ndarray:
     """The displacement (3,) mm of frame ``i``'s start: ``offset_cubes`` of a cube across the view, in
     a direction of its own (seeded by the frame), as a detection that took the mouse's edge or the
@@ -237,12 +232,11 @@ def calibrate(est: PoseEstimator, folder: Path, keypoints: list[int],
     (:func:`options`, settling too) by :func:`choose` on the mean over three sets of starts (:data:`STARTS`):
     the detections', the same :data:`OFFSET` cubes off, and the geometric detector's own (where it found any
     right); written to the run folder (:data:`FILE`) with every option's figures; returned as written."""
-    err, moves = chains(est, folder, keypoints, candidates, passes)
-    if len(err) == 0:
+    sets = {"": chains(est, folder, keypoints, candidates, passes)}
+    if len(sets[""][0]) == 0:
         raise ValueError(f"{folder}: no frame with the object was detected right; cannot choose a re-centring")
-    rules, sets = options(candidates, passes), {"": (err, moves)}
-    for key, how in list(STARTS.items())[1:]:
-        sets[key] = chains(est, folder, keypoints, candidates, passes, **how)
+    sets |= {key: chains(est, folder, keypoints, candidates, passes, **how) for key, how in STARTS.items() if key}
+    rules = options(candidates, passes)
     figures = {key: option_figures(e, m, rules, candidates) for key, (e, m) in sets.items() if len(e)}  # geometric: maybe none right
     rows = [(rule, {f"{name}{key}": f[n][name] for key, f in figures.items() for name in f[n]}) for n, rule in enumerate(rules)]
     fixed = {(r.iters, r.pull, r.passes): n for n, r in enumerate(rules) if r.settle == 0}
@@ -253,7 +247,7 @@ def calibrate(est: PoseEstimator, folder: Path, keypoints: list[int],
     rough = choose(*(np.mean([[f[n][name] for n in range(len(rules))] for f in figures.values()], axis=0)
                      for name in ("mean_mm", "passes_used")))
     out = {"format": FORMAT, "chosen": asdict(rules[best]), "rough": asdict(rules[rough]),
-           "starts": "any" if est.verifier is None else "vouched", "split": str(folder), "frames": len(err),
+           "starts": "any" if est.verifier is None else "vouched", "split": str(folder), "frames": len(sets[""][0]),
            "frames_geometric": len(sets["_geometric"][0]), "offset_cubes": OFFSET,
            "candidates": [{**asdict(rule), **r} for rule, r in rows]}
     save_json(Path(est.run) / FILE, out)

@@ -84,10 +84,10 @@ def test_starts_no_verifier_vouched_for_take_the_rough_rule_only_where_the_run_s
 
     main, rough = Recentring(1, 0.5, 2), Recentring(2, 1.0, 3, 0.02)
     (tmp_path / recentring.FILE).write_text(json.dumps({"format": recentring.FORMAT, "chosen": {"iters": 1, "pull": 0.5, "passes": 2}}))
-    assert recentring.read(tmp_path, rough=True) == main and not recentring.vouched_starts(tmp_path)  # a file from before
+    assert recentring.read(tmp_path, rough=True) == main and not recentring.read_rules(tmp_path)[2]  # a file from before
     (tmp_path / recentring.FILE).write_text(json.dumps({"format": recentring.FORMAT, "chosen": {"iters": 1, "pull": 0.5, "passes": 2},
                                                         "rough": {"iters": 2, "pull": 1.0, "passes": 3, "settle": 0.02}, "starts": "vouched"}))
-    assert recentring.read(tmp_path) == main and recentring.read(tmp_path, rough=True) == rough and recentring.vouched_starts(tmp_path)
+    assert recentring.read(tmp_path) == main and recentring.read(tmp_path, rough=True) == rough and recentring.read_rules(tmp_path)[2]
     est = SimpleNamespace(recentring=main, rough=rough, vouched_starts=True)
     centre = np.array([0.0, 0.0, 700.0])
     assert PoseEstimator.rule_for(est, Detection(centre, vouched=True)) == main
