@@ -48,6 +48,14 @@ PEAK_CELLS = 2  # heatmap peaks (proposals) are local maxima over this many outp
 # way); the fish (a depth head) 453 -> 456, wrong 2 -> 4, cost 31 -> 36, so not with a depth head. Windows tried on the
 # misses alone (cells, percentile; vouched right / wrong): the hand's 40 (1, 25) 4/1, (2, 10) 8/2, (4, 10) 11/3, (4, 5)
 # 11/4; the mouse's 69 (4, 10) 4/0; the fish's 23 (1, 25) 7/0, (4, 10) 3/1
+# Tried and not kept: from above, a second centre at the window's far surface (its 90th percentile, raised by half the
+# body's thickness) for a mouse under a cage's lid or a food hopper: in 6 of the mouse's test_full misses the strongest
+# peak lay within 45 mm of the mouse but its centre 66-164 mm too near (on the lid), the verifier's at the true centre
+# 0.99-1.00. Taken for the near one: with the kept verifier detect_val found 640 right, 2 wrong (cost 67 -> 74; the wrong
+# centres scored 0.999-1.000, as high as the right ones); with a verifier mined with these second centres too (the
+# same settings and seed) 641, 0 wrong (cost 65), test_full 313 -> 316 of 359, but the held-out mazes 106 -> 73 (that
+# verifier with no second centres at all: 73 too). The hand's verifier mined with its own second centres: detect_val
+# 459 -> 445 right (cost 47 -> 61). A verifier's training moves these figures more than the rule does
 SECOND_WINDOW_CELLS = 4
 SECOND_QUANTILE = 10
 
