@@ -52,10 +52,11 @@ PEAK_CELLS = 2  # heatmap peaks (proposals) are local maxima over this many outp
 # body's thickness) for a mouse under a cage's lid or a food hopper: in 6 of the mouse's test_full misses the strongest
 # peak lay within 45 mm of the mouse but its centre 66-164 mm too near (on the lid), the verifier's at the true centre
 # 0.99-1.00. Taken for the near one: with the kept verifier detect_val found 640 right, 2 wrong (cost 67 -> 74; on
-# test_full's misses 7 right, 3 wrong, the wrong scored 0.9996-1.0000, the right 0.9969-0.9998); with a verifier mined with these second centres too (the
-# same settings and seed) 641, 0 wrong (cost 65), test_full 313 -> 316 of 359, but the held-out mazes 106 -> 73 (that
-# verifier with no second centres at all: 73 too). The hand's verifier mined with its own second centres: detect_val
-# 459 -> 445 right (cost 47 -> 61). A verifier's training moves these figures more than the rule does
+# test_full's misses 7 right, 3 wrong, the wrong scored 0.9996-1.0000, the right 0.9969-0.9998); with a verifier mined
+# with these second centres too (the same settings and seed) 641, 0 wrong (cost 65), test_full 313 -> 316 of 359, but
+# the held-out mazes 106 -> 73 (that verifier with no second centres at all: 73 too). The hand's verifier mined with its
+# own second centres: detect_val 459 -> 445 right (cost 47 -> 61). A verifier's training moves these figures more than
+# the rule does
 SECOND_WINDOW_CELLS = 4
 SECOND_QUANTILE = 10
 

@@ -200,7 +200,9 @@ class Remembered:
 SECOND_CENTRES = True  # each heatmap peak refused also judged at a second centre (infer.centre_detector)
 # ... taken only where the verifier's probability clears this share of the way from its threshold to 1: the hand's second
 # centres found right on detect_val and test_full scored 0.962-1.000, the mouse's 0.998-1.000; the one empty frame of the
-# hand's sequences they reported 0.901 (its threshold 0.863), a centre 3.8 m away
+# hand's sequences they reported 0.901 (its threshold 0.863), a centre 3.8 m away. Chosen on detect_val (seq, no
+# background; cost = misses + 5 x (empty frames reported + wrong objects)) at 0, 0.25, 0.5, 0.75, 0.9: the hand 50, 47, 47,
+# 48, 48; the mouse 67, 67, 67, 68, 68; the largest of the least cost
 SECOND_MARGIN = 0.5
 
 

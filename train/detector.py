@@ -78,7 +78,14 @@ class DetectorConfig:
     weight_decay: NonNegativeFloat = 0.0
     seed: NonNegativeInt = 0
     threshold: Fraction = 0.5  # presence below this: absent (chosen on the validation split)
-    local: Literal["farthest", "closing"] = "farthest"  # the second input channel (grid_input): "farthest" or "closing"
+    # the second input channel (grid_input). "closing" was measured on the mouse (its detection.yaml settings, 6000 steps,
+    # behind the kept verifier, seq, no background): its own detect_val 570 -> 611 of 706 found at its threshold, 6 -> 10
+    # of 194 empty frames over it; through the whole pipeline detect_val 639 -> 643 right, 0 -> 1 wrong (cost 67 -> 67),
+    # test_full 313 -> 316 of 359 (mean over found 6.63 -> 6.00 mm), the held-out mazes 106 -> 109 of 365, where its
+    # strongest peak lay within 40 px of the mouse in 5 -> 6 frames. With shift=[-4,4] as well: 576, 10; 636, 1 (cost 74);
+    # 317 (6.90 mm); the mazes 114, 11 frames. Not the mazes' answer, and a verifier retrained on its proposals moves the
+    # figures as much (infer.centre_detector): "farthest" stays
+    local: Literal["farthest", "closing"] = "farthest"
     shift: tuple[Float, Float] = (-0.1, 0.1)  # training: the first channel shifted by this much (cube units)
     # a fourth output, the centre's depth, in place of the depth map's under the peak (infer.centre_detector): the fish's
     # strongest peaks lay over 0.3 cubes off in depth in 36% of test_full frames with it read from the map (the tank's
