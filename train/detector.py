@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import sys
 import time
@@ -49,7 +50,7 @@ from synth.camera import Intrinsics, project
 from synth.shards import Split
 from train.config import detection_defaults
 from train.loop import batch_indices, optimizer
-from train.members import combined
+from train.members import combined, fit_each
 from train.run import CONFIG, METRICS, RunError, load_network_run, save_json, save_weights
 
 NAME = "detector-fast"  # the run folder's name under runs/<object>/
@@ -474,7 +475,8 @@ def train(cfg: DetectorConfig, data: Path, runs: Path, train_split: str = "detec
             cfg = dataclasses.replace(cfg, z_ref_mm=float(np.median(kp.mean(1)[:, 2])))
     g, val = load_splits(root, train_split, cfg, limit), load_splits(root, val_split, cfg)
     t0 = time.perf_counter()
-    fitted = [fit(dataclasses.replace(cfg, seed=cfg.seed + m), g, progress) for m in range(cfg.members)]
+    seeds = [dataclasses.replace(cfg, seed=cfg.seed + m) for m in range(cfg.members)]
+    fitted = fit_each(functools.partial(fit, g=g, progress=progress), seeds)
     model = combined([net for net, _ in fitted])
     losses = [float(np.mean(lo[-100:])) for _, lo in fitted]
     v = validate(model, val, cfg)

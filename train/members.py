@@ -7,10 +7,16 @@ other empty frames high; their mean is steadier than any one of them (:mod:`trai
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import multiprocessing
+import os
+from collections.abc import Callable, Sequence
+from typing import TypeVar
 
 import torch
 from torch import nn
+
+C = TypeVar("C")
+T = TypeVar("T")
 
 
 class Members(nn.Module):
@@ -42,3 +48,16 @@ def combined(nets: Sequence[nn.Module], probabilities: bool = False) -> nn.Modul
     """A run's network from its members: the one itself (as runs made before members), else their
     :class:`Members` (``probabilities``: see there)."""
     return nets[0] if len(nets) == 1 else Members(nets, probabilities)
+
+
+def fit_each(fit: Callable[[C], T], cfgs: Sequence[C], jobs: int | None = None) -> list[T]:
+    """``fit`` of each member's config, in order, in up to ``jobs`` processes at once (default: one per core). Each
+    process is a fresh interpreter on this one's torch thread count, so each network is the one this process would
+    train, to the bit, and two members on two cores take the time of one. ``fit`` and what it is bound to travel by
+    pickle (a :func:`functools.partial` of a module-level function and its data)."""
+    jobs = min(len(cfgs), jobs or os.cpu_count() or 1)
+    if jobs <= 1:
+        return [fit(c) for c in cfgs]
+    ctx = multiprocessing.get_context("spawn")  # not fork: a forked torch whose thread pool has started can hang
+    with ctx.Pool(jobs, initializer=torch.set_num_threads, initargs=(torch.get_num_threads(),)) as pool:
+        return pool.map(fit, cfgs, chunksize=1)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import sys
 import time
@@ -40,7 +41,7 @@ from synth.camera import Intrinsics
 from synth.shards import Split
 from train.config import detection_defaults
 from train.loop import batch_indices, optimizer
-from train.members import combined
+from train.members import combined, fit_each
 from train.preprocess import crop_normalized
 from train.run import CONFIG, METRICS, RunError, load_network_run, save_json, save_weights
 
@@ -258,7 +259,8 @@ def probabilities(model: nn.Module, x: np.ndarray, batch: int = 512) -> np.ndarr
 
 def fit(cfg: VerifierConfig, ex: Examples, progress: bool = True) -> nn.Module:
     """The run's network trained on ``ex``: ``cfg.members`` of them from seeds ``cfg.seed``, ``cfg.seed`` + 1, ..."""
-    return combined([fit_one(dataclasses.replace(cfg, seed=cfg.seed + m), ex, progress) for m in range(cfg.members)], probabilities=True)
+    seeds = [dataclasses.replace(cfg, seed=cfg.seed + m) for m in range(cfg.members)]
+    return combined(fit_each(functools.partial(fit_one, ex=ex, progress=progress), seeds), probabilities=True)
 
 
 def build(cfg: VerifierConfig) -> nn.Module:
@@ -285,7 +287,7 @@ def fit_one(cfg: VerifierConfig, ex: Examples, progress: bool = True) -> CropNet
         sched.step()
         losses.append(loss.item())
         if progress and (step % 500 == 0 or step == cfg.steps - 1):
-            print(f"step {step}/{cfg.steps} loss {np.mean(losses[-500:]):.4f} ({time.perf_counter() - t0:.0f} s)", flush=True)
+            print(f"seed {cfg.seed} step {step}/{cfg.steps} loss {np.mean(losses[-500:]):.4f} ({time.perf_counter() - t0:.0f} s)", flush=True)
     return model.eval()
 
 

@@ -113,8 +113,8 @@ def test_verifier_augmentation_without_void_draws_as_before():
 
 
 def test_a_verifier_of_two_members_is_the_mean_probability_of_two_seeds_and_loads_as_saved(tmp_path: Path):
-    """members=2: the networks fit_one trains from seed and seed + 1, their probabilities averaged; the run
-    folder loads back to the same outputs."""
+    """members=2: the networks fit_one trains from seed and seed + 1 (in two processes, to the bit the ones this
+    process trains), their probabilities averaged; the run folder loads back to the same outputs."""
     from dataclasses import asdict, replace
 
     from train.run import save_json, save_weights
@@ -130,6 +130,8 @@ def test_a_verifier_of_two_members_is_the_mean_probability_of_two_seeds_and_load
         want = torch.logit((torch.sigmoid(alone[0](torch.from_numpy(x))) + torch.sigmoid(alone[1](torch.from_numpy(x)))) / 2)
         assert torch.allclose(pair(torch.from_numpy(x)), want, atol=1e-5)
         assert not torch.allclose(alone[0](torch.from_numpy(x)), alone[1](torch.from_numpy(x)), atol=1e-3)
+        for net, one in zip(pair.nets, alone, strict=True):  # trained in two processes (train.members.fit_each): the same
+            assert all(torch.equal(a, b) for a, b in zip(net.state_dict().values(), one.state_dict().values(), strict=True))
         save_weights(pair, tmp_path)
         save_json(tmp_path / "config.json", asdict(cfg))
         cfg2, loaded = load_verifier(tmp_path)
