@@ -13,7 +13,13 @@ mouse:
   # 1, 0, 0 of 41 reported: a training's seed moves the found count by as much as the change did
   # On make detection's own data (mazes in training) against the old verifier trained on the same frames: 305 against
   # 301 of 360 found, but 1 against 0 of 40 empty frames reported (README, "Your own recording"): not a clear gain
-  verifier: {steps: 10000, width: 24, seed: 1}
+  # views=4: the probability averaged over the cube's four flips (the same network; its thresholds chosen with them on
+  # detect_val, 0.992 / 0.410 -> 0.962 / 0.255). The whole pipeline (seq, no background; found right, wrong, reported;
+  # cost) one view -> 4 (8): detect_val 639, 0, 0 (67) -> 648, 0, 0 (58) (641, 0, 0: 65); test_full 313 -> 319 of 359
+  # (319), 0 of 41 reported; the held-out mazes 106 -> 119 of 365 (110). The fish's detect_val chose 8 (cost 31 -> 19;
+  # 4 views 28), but its test_full reported 2 of 52 empty frames instead of 1 and its pipeline is the slowest: it keeps
+  # one. The hand's 2 views (it is never trained upside down): detect_val cost 47 -> 50, so one
+  verifier: {steps: 10000, width: 24, seed: 1, views: 4}
 fish:
   # the centre's depth predicted, not read from the map under the peak (under a thin fish it is often the tank's bottom)
   detector: {depth_head: true}

@@ -77,10 +77,17 @@ class VerifierConfig:
     # 0.844 from their pair). The threshold is lower and more frames are found; whether fewer empty frames are reported is
     # the object's (bench.fullframe.VERIFIER_ARGS: the hand's pair found 15 more of detect_val's 489 and reported as many)
     members: PositiveInt = 1
+    # the crop's symmetric views whose probabilities are averaged, at inference and where the thresholds are chosen: 1, 2
+    # (and its mirror image), 4 (and its flips) or 8 (and their transposes); only those training augments with (a front
+    # view: 1 or 2). The network and its training do not change (see train/detection.yaml's mouse for the figures)
+    views: PositiveInt = 1
 
     def __post_init__(self) -> None:
         if self.members < 1:
             raise ValueError(f"verifier setting members={self.members}: expected at least 1")
+        if self.views not in ((1, 2, 4, 8) if self.view == "top" else (1, 2)):
+            raise ValueError(f"verifier setting views={self.views}: expected 1, 2" + (", 4 or 8" if self.view == "top" else
+                                                                                   " (a front view is not trained flipped upside down)"))
 
 
 def config_for(obj: str, cube_mm: float, view: str, overrides: Sequence[str] = ()) -> VerifierConfig:
@@ -249,10 +256,27 @@ def frame_best(probs: np.ndarray, ex: Examples) -> tuple[np.ndarray, np.ndarray,
     return best, agreed, right
 
 
+def symmetric_views(x: torch.Tensor, n: int) -> torch.Tensor:
+    """Inputs (B, 2, px, px) as ``n`` of their symmetric views (n * B, ...), view by view: themselves, mirrored
+    left-right, then (n >= 4) upside down and both, then (n = 8) those four transposed: the flips and transposes
+    :func:`augment` trains with."""
+    views = [x, x.flip(-1), x.flip(-2), x.flip(-1).flip(-2)][: min(n, 4)]
+    return torch.cat(views + [v.transpose(-1, -2) for v in views] if n == 8 else views)
+
+
+def mean_over_views(logits: torch.Tensor, n: int) -> np.ndarray:
+    """The probabilities (B,) of :func:`symmetric_views`' ``n`` views' logits (n * B,), averaged per input."""
+    return torch.sigmoid(logits).double().reshape(n, -1).mean(0).numpy()
+
+
 @torch.no_grad()
-def probabilities(model: nn.Module, x: np.ndarray, batch: int = 512) -> np.ndarray:
+def probabilities(model: nn.Module, x: np.ndarray, batch: int = 512, views: int = 1) -> np.ndarray:
+    """The probability (N,) of each input (N, 2, px, px), averaged over ``views`` of it (:func:`symmetric_views`)."""
     model.eval()
-    return np.concatenate([torch.sigmoid(model(torch.from_numpy(x[i : i + batch]))).numpy() for i in range(0, len(x), batch)])
+    if views == 1:  # as before views: the float32 sigmoid
+        return np.concatenate([torch.sigmoid(model(torch.from_numpy(x[i : i + batch]))).numpy() for i in range(0, len(x), batch)])
+    return np.concatenate([mean_over_views(model(symmetric_views(torch.from_numpy(x[i : i + batch]), views)), views)
+                           for i in range(0, len(x), batch)])
 
 
 # --- training and the run folder ----------------------------------------------------------------
@@ -304,7 +328,7 @@ def train(cfg: VerifierConfig, propose: Proposer, refine, data: Path, out: Path,
         print(f"mined {len(ex.labels)} examples ({int(ex.labels.sum())} positive) and {len(val.labels)} for validation "
               f"in {mined:.0f} s", flush=True)
     model = fit(cfg, ex, progress)
-    best, agreed, right = frame_best(probabilities(model, val.inputs), val)
+    best, agreed, right = frame_best(probabilities(model, val.inputs, views=cfg.views), val)
     present = val.present
     thr, thr_agreed = choose_thresholds(best, agreed, right, present)
     cfg = dataclasses.replace(cfg, threshold=thr, threshold_agreed=thr_agreed)

@@ -380,3 +380,37 @@ def test_a_proposal_on_a_fish_mid_water_stays_a_candidate_where_refinement_finds
     assert est.refine(d, k, at) is None  # training's centring: nothing in the band above the body's own plane
     got = PoseEstimator.refined(est, d, k, [Proposal(at, "heatmap", 0.6), Proposal(at + [3, 0, 0], "geometric", 0.5)])
     assert len(got) == 1 and (got[0][0] == at).all() and got[0][1].source == "heatmap+geometric"
+
+
+def test_symmetric_views_are_the_flips_and_transposes_training_augments_with():
+    """8 views: the square's 8 symmetries (the oracle: numpy's rot90 of the image and of its mirror image), the input
+    itself first; 4: it, left-right, upside down and both; 2: it and left-right."""
+    from train.verifier import symmetric_views
+
+    x = torch.from_numpy(np.random.default_rng(0).normal(size=(3, 2, 6, 6)).astype(np.float32))
+    got = symmetric_views(x, 8).reshape(8, 3, 2, 6, 6).numpy()
+    want = [np.rot90(a, r, axes=(-2, -1)) for a in (x.numpy(), x.numpy()[..., ::-1]) for r in range(4)]
+    assert sorted(g.tobytes() for g in got) == sorted(np.ascontiguousarray(w).tobytes() for w in want)
+    np.testing.assert_array_equal(got[0], x.numpy())
+    np.testing.assert_array_equal(symmetric_views(x, 4).reshape(4, 3, 2, 6, 6).numpy(), got[:4])
+    np.testing.assert_array_equal(symmetric_views(x, 2).reshape(2, 3, 2, 6, 6)[1].numpy(), x.numpy()[..., ::-1])
+
+
+def test_a_verifier_of_several_views_is_the_mean_probability_of_its_views(trained: Verifier):
+    """views=4: each centre's probability is the mean of the network's on the cube's four flips (the oracle: torch on each
+    flipped input), through ONNX Runtime; views=1 is the network's alone. Views a view cannot have are refused."""
+    from dataclasses import replace
+
+    d, c = scene(np.random.default_rng(7), True)
+    centres = [c, c + np.array([60.0, 0.0, 0.0]), c + np.array([0.0, -45.0, 10.0])]
+    x = torch.from_numpy(np.stack([verifier_input(d, SMALL, p, trained.cfg) for p in centres]))
+    with torch.no_grad():
+        each = [torch.sigmoid(trained.model(v)).double().numpy() for v in (x, x.flip(-1), x.flip(-2), x.flip(-1).flip(-2))]
+    four = Verifier(replace(trained.cfg, views=4), trained.model)
+    np.testing.assert_allclose(four.probabilities(d, SMALL, centres), np.mean(each, 0), atol=1e-6)
+    np.testing.assert_allclose(trained.probabilities(d, SMALL, centres), each[0], atol=1e-6)
+    assert np.abs(np.mean(each, 0) - each[0]).max() > 1e-4  # the views differ, so the test can fail
+    with pytest.raises(ValueError, match="views=3: expected 1, 2, 4 or 8"):
+        replace(trained.cfg, views=3)
+    with pytest.raises(ValueError, match="views=4: expected 1, 2 .a front view"):
+        VerifierConfig(view="front", views=4)
