@@ -22,7 +22,7 @@ from infer.centre_detector import CentreDetector
 from infer.detect import Detection, Plane, Target
 from infer.runtime import Compiled, onnx_cache
 from synth.camera import Intrinsics
-from train.verifier import VerifierConfig, load_verifier, mean_over_views, symmetric_views, verifier_input
+from train.verifier import VerifierConfig, load_verifier, verifier_input, view_probabilities
 
 
 @dataclass(frozen=True)
@@ -97,8 +97,7 @@ class Verifier:
         if not len(centres):
             return np.zeros(0)
         x = torch.from_numpy(np.stack([verifier_input(d, k, c, self.cfg) for d, c in zip(frames, centres, strict=True)]))
-        n = self.cfg.views
-        return torch.sigmoid(self.net(x)).double().numpy() if n == 1 else mean_over_views(self.net(symmetric_views(x, n).contiguous()), n)
+        return view_probabilities(self.net, x, self.cfg.views)
 
     def threshold_for(self, prop: Proposal) -> float:
         """The probability a candidate must reach to be the object: lower where both detectors proposed it."""

@@ -264,19 +264,19 @@ def symmetric_views(x: torch.Tensor, n: int) -> torch.Tensor:
     return torch.cat(views + [v.transpose(-1, -2) for v in views] if n == 8 else views)
 
 
-def mean_over_views(logits: torch.Tensor, n: int) -> np.ndarray:
-    """The probabilities (B,) of :func:`symmetric_views`' ``n`` views' logits (n * B,), averaged per input."""
-    return torch.sigmoid(logits).double().reshape(n, -1).mean(0).numpy()
+def view_probabilities(net: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, views: int) -> np.ndarray:
+    """The probability (B,) float64 of each input (B, 2, px, px): ``net``'s sigmoid, averaged over ``views`` of it
+    (:func:`symmetric_views`) in one call; training's threshold choice and inference both take it from here."""
+    if views == 1:
+        return torch.sigmoid(net(x)).double().numpy()
+    return torch.sigmoid(net(symmetric_views(x, views))).double().reshape(views, -1).mean(0).numpy()
 
 
 @torch.no_grad()
 def probabilities(model: nn.Module, x: np.ndarray, batch: int = 512, views: int = 1) -> np.ndarray:
-    """The probability (N,) of each input (N, 2, px, px), averaged over ``views`` of it (:func:`symmetric_views`)."""
+    """The probability (N,) of each input (N, 2, px, px), averaged over ``views`` of it (:func:`view_probabilities`)."""
     model.eval()
-    if views == 1:  # as before views: the float32 sigmoid
-        return np.concatenate([torch.sigmoid(model(torch.from_numpy(x[i : i + batch]))).numpy() for i in range(0, len(x), batch)])
-    return np.concatenate([mean_over_views(model(symmetric_views(torch.from_numpy(x[i : i + batch]), views)), views)
-                           for i in range(0, len(x), batch)])
+    return np.concatenate([view_probabilities(model, torch.from_numpy(x[i : i + batch]), views) for i in range(0, len(x), batch)])
 
 
 # --- training and the run folder ----------------------------------------------------------------
