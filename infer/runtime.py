@@ -17,6 +17,8 @@ from __future__ import annotations
 import functools
 import hashlib
 import io
+import re
+import shutil
 import time
 import warnings
 from collections.abc import Sequence
@@ -92,6 +94,10 @@ def graph_code() -> str:
     return digest.hexdigest()[:10]
 
 
+CACHE_DIR = "onnx"  # a run's exports: CACHE_DIR/<weights size>-<weights mtime ns>-<graph code>/
+_CACHE_KEY = re.compile(r"\d+-\d+-[0-9a-f]{10}")
+
+
 def onnx_cache(run: Path | None) -> Path | None:
     """Where a run's networks are kept exported (:mod:`infer.runtime`): ``<run>/onnx/``, per weights
     file (its size and time) and the code of the graphs (:func:`graph_code`), so neither retrained
@@ -102,7 +108,25 @@ def onnx_cache(run: Path | None) -> Path | None:
     if not weights.is_file():
         return None
     st = weights.stat()
-    return Path(run) / "onnx" / f"{st.st_size}-{st.st_mtime_ns}-{graph_code()}"
+    return Path(run) / CACHE_DIR / f"{st.st_size}-{st.st_mtime_ns}-{graph_code()}"
+
+
+def prune_others(cache: Path) -> list[Path]:
+    """Remove the exports beside ``cache`` (a run's :func:`onnx_cache` folder, or a folder in it) that were
+    made for other weights or by other code, and return them: this code reads back only its own (a seq
+    export is 20-25 MB, and each code change or retraining wrote one more: the bench's runs had kept 560 MB of
+    them). Only folders named as :func:`onnx_cache` names them are touched; another checkout of other code
+    sharing the run exports its own again (seq: 5-10 s)."""
+    key = next((p for p in (cache, *cache.parents) if p.parent.name == CACHE_DIR and _CACHE_KEY.fullmatch(p.name)), None)
+    if key is None:
+        return []
+    try:
+        gone = [p for p in key.parent.iterdir() if p != key and p.is_dir() and _CACHE_KEY.fullmatch(p.name)]
+    except OSError:  # no folder yet (a read-only run keeps none), or one we cannot list
+        return []
+    for p in gone:
+        shutil.rmtree(p, ignore_errors=True)
+    return gone
 
 
 def agrees(got: np.ndarray, ref: np.ndarray) -> bool:
@@ -196,6 +220,8 @@ class Compiled:
                 got = faster(got, (one, got[1]), self._feed(inputs, got[1]))
         self.exports[key[0]] = cached
         self.sessions[key] = got
+        if self.cache is not None:  # this export is the run's now: the stale ones go
+            prune_others(self.cache)
         return got
 
     def _checked(self, model: bytes, inputs: Sequence[torch.Tensor], ref: np.ndarray, threads: int) -> tuple[object, list[str]] | str:

@@ -194,3 +194,24 @@ def test_a_seq_of_two_sweeps_on_a_6d_root_or_centre_rooted_para_runs_in_onnx_run
     assert not run.fell_back
     with torch.no_grad():
         np.testing.assert_allclose(got.numpy(), model(x, c).numpy(), atol=1e-4)
+
+
+def test_a_run_keeps_only_the_exports_of_its_weights_and_code(tmp_path):
+    """Exports made for other weights or by other code (other onnx_cache folders) go once a network of the run
+    has its own; its own, a para pass's folder in it and folders the cache did not name stay."""
+    net = _Net().eval()
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / runtime.WEIGHTS).write_bytes(b"weights")
+    cache = runtime.onnx_cache(run)
+    stale = [run / runtime.CACHE_DIR / name for name in ("7-1798-0123456789", f"{cache.name.split('-')[0]}-1-abcdef0123")]
+    mine = run / runtime.CACHE_DIR / "notes"
+    for folder in (*stale, mine):
+        folder.mkdir(parents=True)
+        (folder / "1x16x16_3.onnx").write_bytes(b"old")
+    x, c = torch.rand(2, 1, 16, 16), torch.rand(2, 3)
+    Compiled(net, "onnxruntime", cache=cache / "para-pass")(x, c)
+    assert (cache / "para-pass" / "1x16x16_3.onnx").is_file()
+    assert not any(p.exists() for p in stale) and (mine / "1x16x16_3.onnx").is_file()
+    Compiled(net, "onnxruntime", cache=cache)(x, c)  # the run's other network, its export beside the para pass's
+    assert sorted(p.name for p in cache.iterdir()) == ["1x16x16_3.onnx", "para-pass"]
