@@ -44,6 +44,12 @@ from 9.38 to 2.48 mm but its held-out mazes' with the empty view from 18.61 to 2
 with a background may be near. Settling passes for the run's rule too were tried: detect_val
 chose the mouse's 2 steps at half the pull, up to 3 passes settled under 0.04 cube (7.32 against 7.41 mm), and
 test_full went 6.63 -> 6.73 mm over found, the held-out mazes 9.98 -> 11.48, its sequences tracked 3.00 -> 4.44.
+
+The best rules differ by less than detect_val can tell: a pass's gain there has a paired standard error of 0.15-0.20 mm
+(the mouse) and 0.06-0.12 mm (the fish), as large as the gains the choice turns on, and test_full disagrees with it
+both ways (RESULTS.md, after the full-frame section: the mouse's 3 passes no better than 2, -0.18 +- 0.37 mm; the fish's
+1-pass runner-up +0.31 +- 0.13 mm worse). So neither PASS_GAIN nor a standard-error gate fixes the choice; more
+calibration frames would.
 """
 
 from __future__ import annotations
