@@ -50,6 +50,7 @@ eval: $(STAMP)
 # DETECT_ARGS and VERIFIER_ARGS (key=value) go on top, VERIFIER_STEPS sets the verifier's steps.
 DETECT_FRAMES ?= $(if $(filter mouse,$(OBJECT)),6000,2000)
 DETECT_VAL ?= 900
+RECENTRE_VAL ?= 2700
 DETECT_STEPS ?= 6000
 DETECT_ARGS ?=
 VERIFIER_STEPS ?=
@@ -57,13 +58,14 @@ VERIFIER_ARGS ?=
 detection: $(STAMP)
 	@test -z "$(URDF)" || { echo "make detection: built-in objects only (OBJECT=mouse, fish or hand)"; exit 2; }; \
 	test -f runs/$(OBJECT)/para-fast/meta.json || { echo "make detection: no runs/$(OBJECT)/para-fast; train it first (make train METHOD=para)"; exit 2; }; \
-	for split in detect_train detect_val; do n=$(DETECT_FRAMES); test $$split = detect_val && n=$(DETECT_VAL); \
+	for split in detect_train detect_val recentre_val; do n=$(DETECT_FRAMES); test $$split = detect_val && n=$(DETECT_VAL); \
+	  test $$split = recentre_val && n=$(RECENTRE_VAL); \
 	  $(PY) -m synth --object $(OBJECT) --split $$split --n $$n --out data/$(OBJECT)/$$split --workers $(WORKERS) --quiet \
 	    full_frame=true frames.absent=0.2 frames.partial=0.1 shard_size=50 || exit 1; done; \
 	$(PY) -m train.detector --object $(OBJECT) --data data --runs runs --steps $(DETECT_STEPS) --quiet $(DETECT_ARGS) && \
 	$(PY) -m train.verifier --run runs/$(OBJECT)/para-fast --detector runs/$(OBJECT)/detector-fast --data data $(if $(VERIFIER_STEPS),--steps $(VERIFIER_STEPS)) --quiet $(VERIFIER_ARGS) && \
 	for m in para seq; do test ! -f runs/$(OBJECT)/$$m-fast/meta.json || \
-	  $(PY) -m infer recentre --run runs/$(OBJECT)/$$m-fast --split data/$(OBJECT)/detect_val || exit 1; done
+	  $(PY) -m infer recentre --run runs/$(OBJECT)/$$m-fast --split data/$(OBJECT)/detect_val data/$(OBJECT)/recentre_val || exit 1; done
 
 # The main job: a small data set (mouse, or URDF=...), baseline, para and seq (fast preset), the report, ONNX.
 demo: $(STAMP)

@@ -42,6 +42,10 @@ TRAIN_SET = ["--train-set", "frames.partial=0.1"]
 # frames it held 64 / 49 / 44 without the object, and one empty frame's proposal at 0.98 set the mouse's and the hand's
 # threshold near 0.99 (detect_val found 175 of 236 and 122 of 156 frames with the object), so it holds three times as many
 DETECT_FRAMES = {"mouse": (6000, 900, 11), "fish": (1500, 600, 21), "hand": (1500, 600, 21)}
+# More frames like detect_val for the re-centring's choice (infer.recentring), which takes both: its best rules differ
+# by less than detect_val alone can tell (a pass's gain there has a standard error of 0.15-0.20 mm, the mouse, and
+# 0.06-0.12, the fish: as large as the gains). Three times detect_val, rendered in 1-2 min an object.
+RECENTRE_FRAMES = {"mouse": 2700, "fish": 1800, "hand": 1800}
 # The mouse's detect_train grew 2000 -> 6000 frames for its verifier (the detector keeps the first 2000: detection.yaml's
 # frames; trained again so, the same weights to the bit), trained 10000 steps instead of 5000, seed 1, its thresholds
 # chosen on detect_val as always. The whole pipeline (seq, no background) on detect_val: found 632 -> 637 of 706,
@@ -139,18 +143,20 @@ def recording_step(obj: str, data: Path, kinds: list[str]) -> Step:
 def detection_steps(obj: str, data: Path, runs: Path, workers: int, kinds: list[str]) -> list[Step]:
     """Full frames for detection (20% without the object, 10% partly out of view), the learned centre
     detector trained on them, the verifier of its proposals for the object's para run, then each pose
-    run's re-centring chosen on detect_val (:mod:`infer.recentring`)."""
+    run's re-centring chosen on detect_val and recentre_val (:mod:`infer.recentring`)."""
     n_train, n_val, seed = DETECT_FRAMES[obj]
+    splits = (("detect_train", n_train), ("detect_val", n_val), ("recentre_val", RECENTRE_FRAMES[obj]))
     steps = [Step(f"{obj}: synth {split}", ["-m", "synth", "--object", obj, "--split", split, "--n", str(n), "--out", str(data / obj / split),
                                             "--workers", str(workers), "--quiet", "--seed", str(seed + i), "full_frame=true",
                                             "frames.absent=0.2", "frames.partial=0.1", "shard_size=50", *kinds])
-             for i, (split, n) in enumerate((("detect_train", n_train), ("detect_val", n_val)))]
+             for i, (split, n) in enumerate(splits)]
     steps.append(Step(f"{obj}: train detector", ["-m", "train.detector", "--object", obj, "--data", str(data), "--runs", str(runs),
                                                  "--steps", "6000", "--quiet"]))
     steps.append(Step(f"{obj}: train verifier", ["-m", "train.verifier", "--run", str(runs / obj / "para-fast"), "--detector",
                                                  str(runs / obj / "detector-fast"), "--data", str(data), "--quiet"]))
-    steps += [Step(f"{obj}: choose {m}'s re-centring", ["-m", "infer", "recentre", "--run", str(runs / obj / f"{m}-fast"),
-                                                         "--split", str(data / obj / "detect_val")]) for m in ("para", "seq")]
+    steps += [Step(f"{obj}: choose {m}'s re-centring", ["-m", "infer", "recentre", "--run", str(runs / obj / f"{m}-fast"), "--split",
+                                                         str(data / obj / "detect_val"), str(data / obj / "recentre_val")])
+              for m in ("para", "seq")]
     return steps
 
 
@@ -390,8 +396,10 @@ def recentring_sentence(all_res: dict[str, dict[str, Any]]) -> str:
         return ""
     each = "; ".join(f"{obj} " + (next(iter(r.values())) if len(set(r.values())) == 1 else ", ".join(f"{m} {v}" for m, v in r.items()))
                      for obj, r in rules.items())
-    return ("The re-centring passes crop by each pose run's rule, chosen with their number on `detect_val` (`infer recentre`, "
-            f"`infer.recentring`; training's is {TRAINING.label}), and where the verifier's detections chose it, a rule "
+    return ("The re-centring passes crop by each pose run's rule, chosen with their number on `detect_val` and `recentre_val` "
+            "(three times as many frames like it; `infer recentre`, `infer.recentring`: more passes only where they lower the "
+            f"mean by 1% and by more than its standard error; training's is {TRAINING.label}), and where the verifier's "
+            "detections chose it, a rule "
             f"for rough starts, chosen over those starts, the same a third of a cube off and the geometric detector's own, "
             f"which geometric detections take: {each}. ")
 

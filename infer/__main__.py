@@ -1,7 +1,7 @@
 """python -m infer eval --object mouse [--preset fast] | predict FRAME --run RUN [--camera NAME | --intrinsics fx,fy,cx,cy]
 [--background EMPTY] | export RUN --onnx OUT
 | track RECORDING [RECORDING ...] --run RUN [--camera NAME | --intrinsics fx,fy,cx,cy] [--out DIR] [--jobs N]
-| recentre --run RUN --split FOLDER"""
+| recentre --run RUN --split FOLDER [FOLDER ...]"""
 
 from __future__ import annotations
 
@@ -60,7 +60,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     _track_parser(sub)
     r = sub.add_parser("recentre", help="choose where the re-centring pass crops on full frames (saved in the run folder)")
     r.add_argument("--run", type=Path, required=True, help="a pose run (its detector and verifier beside it are used)")
-    r.add_argument("--split", type=Path, required=True, help="full frames it was not trained on, e.g. data/mouse/detect_val")
+    r.add_argument("--split", type=Path, nargs="+", required=True,
+                   help="full frames it was not trained on, one folder or more, e.g. data/mouse/detect_val data/mouse/recentre_val")
     args = ap.parse_args(argv)
     try:
         if args.cmd == "eval":
@@ -105,7 +106,7 @@ def _recentre(args: argparse.Namespace) -> int:
     chosen, rough = recentring.Recentring(**got["chosen"]), recentring.Recentring(**got["rough"])
     which = " (those no verifier vouched for)" if got["starts"] == "vouched" else ""
     print(f"{args.run}: re-centring {chosen.label}; from rough starts{which} {rough.label}, "
-          f"on {got['frames']} frames of {args.split} ({got['frames_geometric']} found right by the geometric detector) "
+          f"on {got['frames']} frames of {', '.join(map(str, args.split))} ({got['frames_geometric']} found right by the geometric detector) "
           f"-> {args.run / recentring.FILE}")
     return 0
 

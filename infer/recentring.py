@@ -48,14 +48,20 @@ test_full went 6.63 -> 6.73 mm over found, the held-out mazes 9.98 -> 11.48, its
 The best rules differ by less than detect_val can tell: a pass's gain there has a paired standard error of 0.15-0.20 mm
 (the mouse) and 0.06-0.12 mm (the fish), as large as the gains the choice turns on, and test_full disagrees with it
 both ways (RESULTS.md, after the full-frame section: the mouse's 3 passes no better than 2, -0.18 +- 0.37 mm; the fish's
-1-pass runner-up +0.31 +- 0.13 mm worse). So neither PASS_GAIN nor a standard-error gate fixes the choice; more
-calibration frames would.
+1-pass runner-up +0.31 +- 0.13 mm worse). So :func:`calibrate` takes several splits (the bench and ``make detection``:
+detect_val and recentre_val, three times its frames), and the run's rule is :func:`run_rule`'s: more passes, of any
+candidate, only where they are :func:`worth` them against the fewest passes' best (:data:`PASS_GAIN` and one standard
+error, :data:`PASS_Z`; before, a pass per candidate by the gain alone, then the lowest mean of any passes). On the two
+splits together (the mouse 2613 frames found right, the fish 1794) it picks the mouse's 1 step, pull 0.5, 2 passes for
+seq and para (the old choice: 2 steps, 3 passes for seq, 7.791 against 7.845 mm) and the fish's centroid, 2 passes, for
+both (the same at a standard error of 0 or 1; at 2, one pass for seq); detect_val alone picked 2 steps, pull 0.5, 1 pass
+for the fish, which test_full finds worse.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -73,6 +79,7 @@ FILE = "recentre.json"
 FORMAT = "deep-l2s-recentre/1"
 MAX_PASSES = 3  # re-centring passes calibrate tries: each costs a network pass and a crop
 PASS_GAIN = 0.01  # more passes are chosen only where they lower the mean by this share
+PASS_Z = 1.0  # ... and by more than this many standard errors of the per-frame difference (the run's rule: run_rule)
 SETTLES = (0.02, 0.04)  # shares of the cube: a pass whose crop moved less is the last (Recentring.settle)
 OFFSET = 1 / 3  # cubes: calibrate's second set of starts, each detection moved this far across the view
 
@@ -198,14 +205,26 @@ def choose(means: np.ndarray, used: np.ndarray, gain: float = PASS_GAIN) -> int:
     return int(min(near, key=lambda n: (used[n], means[n])))
 
 
-def fewest_passes(means: np.ndarray, gain: float = PASS_GAIN) -> int:
-    """The passes (1-based) to use given the mean (P,) after each: one more only where it lowers the
-    best mean so far by more than ``gain`` of it."""
-    best = 0
-    for p in range(1, len(means)):
-        if means[p] < means[best] * (1 - gain):
-            best = p
-    return best + 1
+def worth(better: np.ndarray, than: np.ndarray, gain: float = PASS_GAIN, z: float = PASS_Z) -> bool:
+    """Whether per-frame errors ``better`` (F,) of an option with more passes are worth them against ``than``'s
+    (F,), the same frames: the mean lower by more than ``gain`` of ``than``'s and by more than ``z`` standard
+    errors of the paired difference (one frame: never)."""
+    d = np.asarray(than, np.float64) - np.asarray(better, np.float64)
+    if len(d) < 2:
+        return False
+    return bool(d.mean() > gain * np.mean(than) and d.mean() > z * d.std(ddof=1) / np.sqrt(len(d)))
+
+
+def run_rule(errors: np.ndarray, gain: float = PASS_GAIN, z: float = PASS_Z) -> tuple[int, int]:
+    """(candidate, passes) of the run's rule from :func:`chains`' errors (F, C, P): the lowest mean of the fewest
+    passes, replaced by an option of more passes (any candidate) only where it is :func:`worth` them against it."""
+    opts = sorted(((j, p) for j in range(errors.shape[1]) for p in range(errors.shape[2])),
+                  key=lambda o: (o[1], errors[:, o[0], o[1]].mean()))
+    best = opts[0]
+    for j, p in opts[1:]:
+        if p > best[1] and worth(errors[:, j, p], errors[:, best[0], best[1]], gain, z):
+            best = (j, p)
+    return best[0], best[1] + 1
 
 
 def options(candidates: tuple[Recentring, ...] = CANDIDATES, passes: int = MAX_PASSES) -> list[Recentring]:
@@ -230,30 +249,35 @@ def option_figures(err: np.ndarray, moves: np.ndarray, rules: list[Recentring],
     return out
 
 
-def calibrate(est: PoseEstimator, folder: Path, keypoints: list[int],
+def chains_over(est: PoseEstimator, folders: Sequence[Path], keypoints: list[int], candidates: tuple[Recentring, ...],
+                passes: int, **how: Any) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`chains` of every folder, their frames one after another."""
+    got = [chains(est, f, keypoints, candidates, passes, **how) for f in folders]
+    return np.concatenate([g[0] for g in got]), np.concatenate([g[1] for g in got])
+
+
+def calibrate(est: PoseEstimator, folders: Path | Sequence[Path], keypoints: list[int],
               candidates: tuple[Recentring, ...] = CANDIDATES, passes: int = MAX_PASSES) -> dict[str, Any]:
-    """On ``folder`` (:func:`chains`): the rule for the estimator's own detections, from their starts, per
-    candidate its passes (:func:`fewest_passes`, every pass run) and then the lowest mean; and the rule for
+    """On the frames of ``folders`` (:func:`chains`): the rule for the estimator's own detections, from their starts,
+    every pass run, by :func:`run_rule` (more passes only where they are worth them); and the rule for
     starts no verifier vouched for (a geometric detection, a blob of what moved: near or far), of every option
     (:func:`options`, settling too) by :func:`choose` on the mean over three sets of starts (:data:`STARTS`):
     the detections', the same :data:`OFFSET` cubes off, and the geometric detector's own (where it found any
     right); written to the run folder (:data:`FILE`) with every option's figures; returned as written."""
-    sets = {"": chains(est, folder, keypoints, candidates, passes)}
+    folders = [Path(folders)] if isinstance(folders, (str, Path)) else [Path(f) for f in folders]
+    sets = {"": chains_over(est, folders, keypoints, candidates, passes)}
     if len(sets[""][0]) == 0:
-        raise ValueError(f"{folder}: no frame with the object was detected right; cannot choose a re-centring")
-    sets |= {key: chains(est, folder, keypoints, candidates, passes, **how) for key, how in STARTS.items() if key}
+        raise ValueError(f"{', '.join(map(str, folders))}: no frame with the object was detected right; cannot choose a re-centring")
+    sets |= {key: chains_over(est, folders, keypoints, candidates, passes, **how) for key, how in STARTS.items() if key}
     rules = options(candidates, passes)
     figures = {key: option_figures(e, m, rules, candidates) for key, (e, m) in sets.items() if len(e)}  # geometric: maybe none right
     rows = [(rule, {f"{name}{key}": f[n][name] for key, f in figures.items() for name in f[n]}) for n, rule in enumerate(rules)]
-    fixed = {(r.iters, r.pull, r.passes): n for n, r in enumerate(rules) if r.settle == 0}
-    mean = np.array([figures[""][n]["mean_mm"] for n in range(len(rules))])
-    per_rule = [fixed[(c.iters, c.pull, fewest_passes(np.array([mean[fixed[(c.iters, c.pull, p)]] for p in range(1, passes + 1)])))]
-                for c in candidates]
-    best = min(per_rule, key=lambda n: mean[n])
+    j, p = run_rule(sets[""][0])
+    best = rules.index(replace(candidates[j], passes=p, settle=0.0))
     rough = choose(*(np.mean([[f[n][name] for n in range(len(rules))] for f in figures.values()], axis=0)
                      for name in ("mean_mm", "passes_used")))
     out = {"format": FORMAT, "chosen": asdict(rules[best]), "rough": asdict(rules[rough]),
-           "starts": "any" if est.verifier is None else "vouched", "split": str(folder), "frames": len(sets[""][0]),
+           "starts": "any" if est.verifier is None else "vouched", "split": [str(f) for f in folders], "frames": len(sets[""][0]),
            "frames_geometric": len(sets["_geometric"][0]), "offset_cubes": OFFSET,
            "candidates": [{**asdict(rule), **r} for rule, r in rows]}
     save_json(Path(est.run) / FILE, out)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import astuple, replace
 from pathlib import Path
 
 import numpy as np
@@ -292,9 +292,10 @@ def test_a_crop_takes_the_floor_of_its_refinement_s_last_step(runs: Path, tiny_d
     assert other > 0  # 63 pixels over the 6 frames when written
 
 
-def test_the_chosen_re_centring_is_the_one_whose_whole_pipeline_error_is_lowest(runs: Path, tiny_data: Path, tmp_path: Path) -> None:
+def test_the_chosen_re_centring_is_the_one_the_whole_pipeline_s_own_errors_choose(runs: Path, tiny_data: Path, tmp_path: Path) -> None:
     """calibrate's per-rule means are the estimator's own full-frame errors with that rule set (the
-    oracle: PoseEstimator.estimate on each frame), the lowest is chosen, and a reload uses it."""
+    oracle: PoseEstimator.estimate on each frame), run_rule on those per-frame errors is the rule chosen,
+    and a reload uses it."""
     import shutil
 
     from infer import recentring
@@ -314,14 +315,17 @@ def test_the_chosen_re_centring_is_the_one_whose_whole_pipeline_error_is_lowest(
     split = Split(folder)
     assert got["frames"] == len(split)  # every tiny full frame holds the mouse and is found
     assert len(got["candidates"]) == len(recentring.options())
+    per_frame = {}  # (iters, pull, passes) -> per-frame errors of the options that run every pass
     for c in got["candidates"]:
-        if c["passes"] == 3 and c["settle"] == 0.02 or c["passes"] == 2 and c["settle"] == 0:  # 10 of 45 options: the test's time
+        if c["passes"] == 3 and c["settle"] == 0.02 or c["settle"] == 0:  # 20 of 45 options: the test's time
             rule = recentring.Recentring(c["iters"], c["pull"], c["passes"], c["settle"])
             est.recentring = rule
             assert est.recentre == c["passes"]
             errs = [np.linalg.norm(est.estimate(split[i]["full"], _camera(split, i)).keypoints - split[i]["keypoints"], axis=-1).mean()
                     for i in range(len(split))]
             assert c["mean_mm"] == pytest.approx(np.mean(errs), abs=1e-3), rule.label
+            if c["settle"] == 0:
+                per_frame[(c["iters"], c["pull"], c["passes"])] = np.array(errs)
     geo = [i for i in range(len(split)) if np.linalg.norm(est.geometric(split[i]["full"], _camera(split, i)).center
                                                           - split[i]["center"]) <= 0.5 * est.cube_mm]
     assert got["frames_geometric"] == len(geo) > 0
@@ -338,11 +342,10 @@ def test_the_chosen_re_centring_is_the_one_whose_whole_pipeline_error_is_lowest(
     near = [c for c in got["candidates"] if both(c, "mean_mm") <= low * (1 + recentring.PASS_GAIN)]
     picked = next(c for c in got["candidates"] if {k: c[k] for k in keys} == got["rough"])
     assert picked in near and both(picked, "passes_used") == min(both(c, "passes_used") for c in near)  # fewest passes near the lowest
-    mean = {(c["iters"], c["pull"], c["passes"]): c["mean_mm"] for c in got["candidates"] if c["settle"] == 0}
-    per_rule = {(r.iters, r.pull): recentring.fewest_passes(np.array([mean[(r.iters, r.pull, p + 1)] for p in range(recentring.MAX_PASSES)]))
-                for r in recentring.CANDIDATES}
-    assert chosen.settle == 0 and chosen.passes == per_rule[(chosen.iters, chosen.pull)]  # the run's rule: every pass, as before
-    assert mean[(chosen.iters, chosen.pull, chosen.passes)] == min(mean[(*r, p)] for r, p in per_rule.items())
+    errors = np.stack([np.stack([per_frame[(r.iters, r.pull, p)] for p in range(1, recentring.MAX_PASSES + 1)], -1)
+                       for r in recentring.CANDIDATES], 1)  # (F, C, P), from estimate() itself
+    j, passes = recentring.run_rule(errors)
+    assert chosen.settle == 0 and (chosen.iters, chosen.pull, chosen.passes) == (*astuple(recentring.CANDIDATES[j])[:2], passes)
     assert got["starts"] == "any"  # the tiny run has no verifier: its own detections are what the rule was chosen on
     assert PoseEstimator.load(run).recentring == chosen and PoseEstimator.load(run).recentre == chosen.passes
     assert PoseEstimator.load(run).rough == recentring.Recentring(**got["rough"]) and not PoseEstimator.load(run).vouched_starts

@@ -39,12 +39,28 @@ def test_a_frame_stops_at_the_first_pass_whose_crop_moved_less_than_the_settle_s
     assert recentring.settled(errors, moves, 3, 0.0)[1].tolist() == [3, 3, 3]  # no settle: every pass
 
 
-def test_one_more_pass_is_taken_only_where_it_lowers_the_mean_by_more_than_the_gain() -> None:
-    assert recentring.fewest_passes(np.array([8.63, 8.40, 8.25])) == 3  # each lowers it by 1.8-2.7%
-    assert recentring.fewest_passes(np.array([3.33, 3.29, 3.38])) == 2  # 1.2%, then higher
-    assert recentring.fewest_passes(np.array([23.50, 23.83, 23.52])) == 1
-    assert recentring.fewest_passes(np.array([10.0, 9.95, 9.5])) == 3  # measured against the best so far, not the last
-    assert recentring.fewest_passes(np.array([10.0, 9.95, 9.92])) == 1  # 0.5% and 0.8%: not worth a pass each
+def test_more_passes_are_worth_them_only_where_they_lower_the_mean_by_the_gain_and_beyond_its_standard_error() -> None:
+    base = np.array([10.0, 12.0, 8.0, 11.0])
+    assert recentring.worth(base - 0.5, base)  # 5% lower on every frame: no spread at all
+    assert not recentring.worth(base - 0.05, base)  # 0.5%: under the gain
+    swing = base - np.array([3.0, -2.0, 2.5, -1.5])  # 5% lower on the mean, but frames move either way
+    d = base - swing
+    assert d.mean() < d.std(ddof=1) / 2 and not recentring.worth(swing, base)  # ... by less than its standard error
+    assert recentring.worth(swing, base, z=0.0)  # the gain alone would take it
+    assert not recentring.worth(base[:1] - 5, base[:1])  # one frame tells nothing
+
+
+def test_the_run_s_rule_is_the_fewest_passes_unless_more_are_worth_them_over_every_candidate() -> None:
+    """A 2nd pass 4.8% better than the best single pass is worth it, a 3rd 0.7% better than that is not."""
+    rng = np.random.default_rng(0)
+    frames = 400 + rng.normal(0, 0.05, 400)  # the same frames' base error, a little spread
+    errors = np.stack([np.stack([frames * f for f in row], -1) for row in
+                       ((1.10, 1.12, 1.13), (1.05, 1.00, 0.993), (1.06, 1.05, 1.04))], 1) / 100  # (F, C=3, P=3)
+    assert recentring.run_rule(errors) == (1, 2)  # candidate 1: 2 passes (4.8% under the best single pass), not its 3rd
+    assert recentring.run_rule(errors, gain=0.005) == (1, 3)  # a 0.5% gain takes the 3rd
+    noisy = errors.copy()
+    noisy[:, 1, 1] += np.where(np.arange(400) % 2, 6.0, -6.0)  # the 2nd pass 0.2 mm better on the mean, its SE 0.3 mm
+    assert recentring.run_rule(noisy) == (1, 3)  # not worth its pass; the 3rd, 0.23 mm better everywhere, is
 
 
 def test_the_fewest_passes_within_the_gain_of_the_lowest_mean_are_chosen() -> None:
