@@ -15,8 +15,8 @@ training's rule (24.74 / 28.35 / 26.50). So no one rule fits every object: :func
 on a validation split and saves its choice in the run folder (:data:`FILE`), which
 :class:`infer.estimator.PoseEstimator` then uses; without the file, training's rule and one pass.
 
-How many passes is chosen with the rule (:data:`MAX_PASSES`; one more only where it lowers the mean by
-:data:`PASS_GAIN`). Each pass but the last is a seq run's para alone. Measured with the rules above (seq,
+How many passes is chosen with the rule (:data:`MAX_PASSES`; more only where they are worth them,
+:func:`run_rule`). Each pass but the last is a seq run's para alone. Measured with the rules above (seq,
 mean over found, 1 / 2 / 3 passes): the mouse's detect_val 8.63 / 8.40 / 8.25 mm, test_full 9.82 / 9.15 /
 8.79, its sequences 4.72 / 4.45 / 4.26, the held-out mazes 11.21 / 10.25 / 10.01 (with their empty view
 19.58 / 19.78 / 20.59); the fish's detect_val 3.33 / 3.29 / 3.38, test_full 3.76 / 3.68 / 3.75, its
@@ -31,8 +31,8 @@ sequences' geometric detections with their median as background from 2.74 to 9.3
 50 mm off, which one pass at half the pull does not bring back). So :func:`calibrate` weighs every rule also from
 the same starts a third of a cube off (:data:`OFFSET`) and with passes that settle (:attr:`Recentring.settle`: a
 pass whose crop moved less than that share of the cube is the last, so a good start costs one pass and a bad
-one more), and keeps two: the run's rule for the starts it was chosen on (as before: every pass run, one more
-only where it lowers the mean by :data:`PASS_GAIN`), and a rough one for starts no verifier vouched for
+one more), and keeps two: the run's rule for the starts it was chosen on (every pass run, more only where they are
+worth them: :func:`run_rule`), and a rough one for starts no verifier vouched for
 (:meth:`infer.estimator.PoseEstimator.rule_for`): the fewest passes within :data:`PASS_GAIN` of the lowest mean
 over three sets of starts together (:data:`STARTS`, :func:`choose`): the detections', those a third of a cube off,
 and the geometric detector's own. Without the third, the fish's rough rule (2 steps at half the pull, up to 3 passes)
