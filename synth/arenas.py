@@ -1,7 +1,7 @@
 """Arenas as labs build them, as 4 x 4 matrices of unit shapes (see :func:`synth.scene.unit`).
 
 Mouse: square and round open fields (a bucket is a ring of wall segments), plus and Y mazes (raised
-arms, walled or open), home cages (bedding, rim, lid edge, hopper) and operant chambers (lever, food
+arms, walled or open), Barnes mazes (a raised round platform), home cages (bedding, rim, lid edge, hopper) and operant chambers (lever, food
 port, nose pokes, grid floor); fish: tanks with glass walls, a rim and a water surface. They are built
 in an *arena frame* (metres, z up, the floor's centre at the origin) and seen through
 :func:`camera_pose`; their surroundings (table, lab floor, equipment, cables) come with them.
@@ -21,10 +21,12 @@ from synth.cameras import CAMERAS
 from synth.settings import Background, HandScene, Rodent, Tank
 
 Shapes = dict[str, list[np.ndarray]]  # unit-shape kind -> (4, 4) matrices
-RODENT = ("open_square", "open_round", "plus_maze", "y_maze", "home_cage", "operant")
+RODENT = ("open_square", "open_round", "plus_maze", "y_maze", "home_cage", "operant", "barnes")
 FISH = ("tank", "round_tank")
 HAND = ("desk", "room")
-KINDS = RODENT + FISH + HAND  # the uint8 ``arena`` label of a sample indexes this tuple
+KINDS = (*RODENT[:6], *FISH, *HAND, *RODENT[6:])  # the uint8 ``arena`` label of a sample indexes this tuple: a kind
+# added later goes last, so the samples already written keep their codes
+BARNES_DIAMETER = (0.7, 1.2)  # metres: a Barnes maze for mice (a rat's is 1.2-1.5 m)
 FAMILY = {**{k: "rodent" for k in RODENT}, **{k: "fish" for k in FISH}, **{k: "hand" for k in HAND}}
 # Per-sample label codes (uint8): ``status`` of the object in the frame, ``camera`` that recorded it.
 STATUS = {"ok": 0, "absent": 1, "partial": 2, "touching": 3}
@@ -340,6 +342,18 @@ def maze(rng: np.random.Generator, r: Rodent, reach: float, arms: int) -> TopAre
                           "arm_width": w, "arm_length": length})
 
 
+def barnes(rng: np.random.Generator, r: Rodent, reach: float) -> TopArena:
+    """A Barnes maze: a round platform raised above the lab floor, no walls, the mouse anywhere on it but
+    its rim. Its escape holes are not drawn (they would show the floor below through the platform)."""
+    radius = rng.uniform(*BARNES_DIAMETER) / 2
+    thick = 0.015
+    elevation = rng.uniform(*r.elevation)
+    shapes: Shapes = {"cylinder": [rod([0, 0, -thick], [0, 0, 0], radius)],
+                      "box": [box([0, 0, -elevation - 0.01], [3.0, 3.0, 0.02])]}  # the lab floor
+    return TopArena("barnes", shapes, Floor(), (Region((0.0, 0.0), 0.0, (max(radius - reach, 0.005), 0.0), disk=True),),
+                    np.zeros((0, 2, 2)), np.zeros((0, 2)), np.zeros(0), radius, meta={"elevation": elevation})
+
+
 def on_arms(arena: TopArena, xy: np.ndarray, margin: float) -> bool:
     """A maze's floor: whether ``xy`` lies on an arm (from the maze's centre to the arm's end) at least
     ``margin`` metres inside its sides and end. The free regions say where a single frame's body may
@@ -477,8 +491,8 @@ def _cable(rng: np.random.Generator, start: np.ndarray, z: float, radius: float)
 
 def rodent_arena(rng: np.random.Generator, kind: str, r: Rodent, reach: float) -> TopArena:
     """A mouse arena of ``kind`` with its surroundings (raised mazes stand over the lab floor)."""
-    if kind in ("plus_maze", "y_maze"):
-        arena = maze(rng, r, reach, 4 if kind == "plus_maze" else 3)
+    if kind in ("plus_maze", "y_maze", "barnes"):
+        arena = maze(rng, r, reach, 4 if kind == "plus_maze" else 3) if kind != "barnes" else barnes(rng, r, reach)
         low = -arena.meta["elevation"]
         n = rng.integers(r.clutter[0], r.clutter[1] + 1)
         extra: Shapes = {"box": [box([*_outside(rng, arena.extent + 0.1, np.full(2, 1.0), np.full(2, 1.0)), low + s[2] / 2], s)

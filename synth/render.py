@@ -313,6 +313,8 @@ class SampleMaker:
                 else:
                     return None
             center = p.draw.target if p is not None else draw.target
+            if status == STATUS["touching"] and not len(arena.walls):  # nothing to touch (a Barnes maze)
+                status = STATUS["ok"]
             f = self.frame_top(rng, sensor, ctx, p, verts, status, center)
         else:
             verts = None if p is None else self.vertices(p)

@@ -31,7 +31,7 @@ NoiseModel = Literal["structured_light", "light_field", "tof", "active_stereo", 
 BackgroundKind = Literal["none", "cage", "tank", "arm", "arena"]
 # Arenas as labs build them (synth/arenas.py): mouse, fish tanks, hand scenes.
 ArenaKind = Literal["open_square", "open_round", "plus_maze", "y_maze", "home_cage", "operant",
-                    "tank", "round_tank", "desk", "room"]
+                    "tank", "round_tank", "desk", "room", "barnes"]
 # A camera preset of synth/cameras.py, the sidecar's own camera, or "auto" (the sidecar's, plus the
 # Kinect v2 and RealSense presets unless the sidecar's sensor is a light-field camera).
 CameraName = Literal[("sidecar", "auto", *CAMERAS)]

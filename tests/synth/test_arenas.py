@@ -48,6 +48,34 @@ def test_open_field_floor_and_wall_tops_are_analytic(scene: DepthScene, tilt: fl
     assert depth[v, u] < depth[212, 256] - 0.2
 
 
+def test_a_barnes_maze_is_a_raised_disk_over_the_lab_floor(scene: DepthScene) -> None:
+    """Straight down at its centre the platform lies at the drawn distance; past its rim the lab floor lies the
+    elevation (and the platform's thickness) farther; no wall, so a "touching" draw is labelled ok."""
+    rng = np.random.default_rng(3)
+    r = Rodent(elevation=(0.5, 0.5))
+    arena = arenas.barnes(rng, r, reach=0.05)
+    radius = arena.extent
+    assert arenas.BARNES_DIAMETER[0] / 2 <= radius <= arenas.BARNES_DIAMETER[1] / 2 and len(arena.walls) == 0
+    cam = arenas.camera_pose(rng, arena, (0.7, 0.7), 0.0, look=np.zeros(2))
+    depth = scene.render(K, None, arenas.transform(arena.shapes, cam), 0.05, 20.0)
+    assert depth[212, 256] == pytest.approx(0.7, abs=1e-4)
+    for u in range(0, 256, 8):  # along the middle row: the platform out to its rim, then the lab floor under it
+        lateral = 0.7 * abs(u + 0.5 - K.cx) / K.fx  # where the pixel's ray meets the platform's plane
+        if lateral < 0.98 * radius:  # inside the 20-sided disk's inscribed circle
+            assert depth[212, u] == pytest.approx(0.7, abs=2e-3), u
+        elif lateral > radius:
+            assert depth[212, u] == pytest.approx(0.7 + 0.5, abs=2e-3), u
+    assert (depth[212] > 1.1).any() and (depth[212] < 0.8).any()  # both in view
+    maker = _maker("mouse", "arena.kinds=[barnes]", "frames.touching=1.0", "frames.absent=0", "frames.partial=0", "full_frame=true")
+    got = maker.samples(shard_rng(0, "barnes", 0), 3)
+    assert {int(x["status"]) for x in got} == {STATUS["ok"]} and {KINDS[int(x["arena"])] for x in got} == {"barnes"}
+
+
+def test_a_kind_added_later_keeps_the_codes_samples_were_written_with() -> None:
+    assert KINDS[:10] == ("open_square", "open_round", "plus_maze", "y_maze", "home_cage", "operant", "tank", "round_tank",
+                          "desk", "room") and KINDS[10] == "barnes"
+
+
 def test_every_top_arena_kind_has_room_inside_its_walls() -> None:
     rng = np.random.default_rng(2)
     s = settings_for(skeletons.load("mouse"))
