@@ -30,6 +30,11 @@ OBJECTS = ("mouse", "fish", "hand")
 MAZES = ("plus_maze", "y_maze")
 MAZE_FRAMES = 400  # the held-out mazes, as test_full: FULL_SHARDS shards, each camera four times
 MOUSE_TRAIN_KINDS = ("open_square", "open_round", "home_cage", "operant")  # mazes held out of training
+# Tried and not kept: Barnes mazes (a raised platform, synth.arenas.barnes) among detect_train's kinds, the detector and
+# the verifier trained again on it (same settings and seed): the held-out mazes 119 -> 116 of 365 found (the strongest
+# peak within 40 px of the mouse in 5 -> 6), detect_val through the pipeline 648 -> 633 of 706 (cost 58 -> 73),
+# test_full 319 -> 321 of 359 but 0 -> 1 of 41 empty frames reported. A wide platform does not teach the detector a
+# body on a narrow raised arm.
 BEGIN, END = "<!-- fullframe:begin -->", "<!-- fullframe:end -->"
 # the roll-in ablation belongs to the paper table, not here; one seq sweep, as RESULTS.md's tracking speeds were measured
 FAST = ["seq.ablation=false", "seq.sweeps=1"]
