@@ -46,7 +46,7 @@ eval: $(STAMP)
 # Single-frame detection that says "absent" (built-in objects): full frames with and without the object,
 # the learned centre detector, then the verifier of its proposals for the object's para run, then each pose run's
 # re-centring chosen on detect_val and recentre_val; the estimator (infer, track) finds both beside the run.
-# About 25 minutes for the mouse on 2 cores. Each object's detector and verifier settings are its section of
+# About 31 minutes for the mouse on 2 cores. Each object's detector and verifier settings are its section of
 # train/detection.yaml, as bench-fullframe trains them;
 # DETECT_ARGS and VERIFIER_ARGS (key=value) go on top, VERIFIER_STEPS sets the verifier's steps.
 DETECT_FRAMES ?= $(if $(filter mouse,$(OBJECT)),6000,2000)
