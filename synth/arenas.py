@@ -1,10 +1,10 @@
 """Arenas as labs build them, as 4 x 4 matrices of unit shapes (see :func:`synth.scene.unit`).
 
 Mouse: square and round open fields (a bucket is a ring of wall segments), plus and Y mazes (raised
-arms, walled or open), Barnes mazes (a raised round platform), home cages (bedding, rim, lid edge, hopper) and operant chambers (lever, food
-port, nose pokes, grid floor); fish: tanks with glass walls, a rim and a water surface. They are built
-in an *arena frame* (metres, z up, the floor's centre at the origin) and seen through
-:func:`camera_pose`; their surroundings (table, lab floor, equipment, cables) come with them.
+arms, walled or open), Barnes mazes (a raised round platform), home cages (bedding, rim, lid edge,
+hopper) and operant chambers (lever, food port, nose pokes, grid floor); fish: tanks with glass
+walls, a rim and a water surface. They are built in an *arena frame* (metres, z up, the floor's
+centre at the origin) and seen through :func:`camera_pose`; their surroundings (table, lab floor, equipment, cables) come with them.
 Hand scenes (desk or room, forearm, body, held and nearby objects) are built in the camera frame
 around the posed hand. Pure functions: the generator comes in, matrices come out.
 """
@@ -490,9 +490,9 @@ def _cable(rng: np.random.Generator, start: np.ndarray, z: float, radius: float)
 
 
 def rodent_arena(rng: np.random.Generator, kind: str, r: Rodent, reach: float) -> TopArena:
-    """A mouse arena of ``kind`` with its surroundings (raised mazes stand over the lab floor)."""
+    """A mouse arena of ``kind`` with its surroundings (raised mazes and Barnes platforms stand over the lab floor)."""
     if kind in ("plus_maze", "y_maze", "barnes"):
-        arena = maze(rng, r, reach, 4 if kind == "plus_maze" else 3) if kind != "barnes" else barnes(rng, r, reach)
+        arena = barnes(rng, r, reach) if kind == "barnes" else maze(rng, r, reach, 4 if kind == "plus_maze" else 3)
         low = -arena.meta["elevation"]
         n = rng.integers(r.clutter[0], r.clutter[1] + 1)
         extra: Shapes = {"box": [box([*_outside(rng, arena.extent + 0.1, np.full(2, 1.0), np.full(2, 1.0)), low + s[2] / 2], s)
