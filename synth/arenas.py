@@ -4,9 +4,9 @@ Mouse: square and round open fields (a bucket is a ring of wall segments), plus 
 arms, walled or open), Barnes mazes (a raised round platform), home cages (bedding, rim, lid edge,
 hopper) and operant chambers (lever, food port, nose pokes, grid floor); fish: tanks with glass
 walls, a rim and a water surface. They are built in an *arena frame* (metres, z up, the floor's
-centre at the origin) and seen through :func:`camera_pose`; their surroundings (table, lab floor, equipment, cables) come with them.
-Hand scenes (desk or room, forearm, body, held and nearby objects) are built in the camera frame
-around the posed hand. Pure functions: the generator comes in, matrices come out.
+centre at the origin) and seen through :func:`camera_pose`; their surroundings (table, lab floor,
+equipment, cables) come with them. Hand scenes (desk or room, forearm, body, held and nearby
+objects) are built in the camera frame around the posed hand. Pure functions: the generator comes in, matrices come out.
 """
 
 from __future__ import annotations
