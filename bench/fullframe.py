@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.paper_table import Step, commit, load_done, run_step, save_done
+from bench.paper_table import Step, commit, load_done, run_step, save_step
 from synth.__main__ import FULL_SHARDS
 
 OBJECTS = ("mouse", "fish", "hand")
@@ -704,7 +704,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             step.commit, step.started = sha, started
             run_step(step, env)
             done[step.name] = step
-            save_done(args.results, done)
+            save_step(args.results, step)
         t0 = time.perf_counter()
         if args.no_measure:
             continue

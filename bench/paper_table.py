@@ -69,9 +69,21 @@ def load_done(results: Path) -> dict[str, Step]:
     return {d["name"]: Step(**d) for d in json.loads(path.read_text())}
 
 
-def save_done(results: Path, done: dict[str, Step]) -> None:
+def save_step(results: Path, step: Step) -> None:
+    """Record one finished step in ``results``' steps.json and return the record: read, updated and
+    replaced under a lock, so invocations side by side (``bench.fullframe --no-measure`` on two objects)
+    keep each other's steps (each used to write back the record it had read at its start: the last one won), and an
+    invocation without ``--resume`` keeps the steps of earlier ones."""
+    import fcntl
+
     results.mkdir(parents=True, exist_ok=True)
-    (results / STEPS).write_text(json.dumps([dataclasses.asdict(s) for s in done.values()], indent=1))
+    with open(results / f"{STEPS}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        done = load_done(results)
+        done[step.name] = step
+        tmp = results / f"{STEPS}.tmp"
+        tmp.write_text(json.dumps([dataclasses.asdict(s) for s in done.values()], indent=1))
+        tmp.replace(results / STEPS)
 
 
 def run_step(step: Step, env: dict[str, str]) -> None:
@@ -427,7 +439,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             step.commit, step.started = sha, started
             run_step(step, env)
             done[step.name] = step
-            save_done(results, done)
+            save_step(results, step)
         steps += [old for name, old in done.items() if name.startswith(f"{obj}: ") and old not in todo] + todo
         all_res[obj] = json.loads((results / obj / "results.json").read_text())
         write_results(Path(args.out), args, steps, all_res, runs, started, sha)  # a partial table survives a later failure

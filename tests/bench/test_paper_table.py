@@ -127,3 +127,34 @@ def test_rollin_ablation_of_a_run_not_on_this_machine_is_what_its_steps_printed(
     got = rollin_ablation("mouse", runs, "fast", done)
     assert got == {0: {"para": 10.3, "learned": 10.0, "reference": 10.1, "dagger": 10.05},
                    1: {"para": 11.1, "learned": 10.8, "reference": 10.9, "dagger": 10.85}}
+
+
+def _save_many(results: Path, prefix: str, n: int) -> None:
+    from bench.paper_table import Step, save_step
+
+    for i in range(n):
+        save_step(results, Step(f"{prefix}: step {i}", ["python", str(i)], seconds=float(i)))
+
+
+def test_steps_of_invocations_side_by_side_are_all_kept(tmp_path: Path) -> None:
+    """Each invocation used to write back the record it read at its start, so the last one won; two that save steps
+    (one after the other's start, then both at once in two processes) keep every step, with its own fields."""
+    import multiprocessing as mp
+
+    from bench.paper_table import Step, load_done, save_step
+
+    save_step(tmp_path, Step("mouse: synth", ["a"], seconds=3.0))
+    stale = load_done(tmp_path)  # what a second invocation read when it started
+    save_step(tmp_path, Step("fish: synth", ["b"], seconds=4.0))
+    stale["mouse: para"] = Step("mouse: para", ["c"])
+    save_step(tmp_path, stale["mouse: para"])
+    assert sorted(load_done(tmp_path)) == ["fish: synth", "mouse: para", "mouse: synth"]
+    assert load_done(tmp_path)["fish: synth"].seconds == 4.0
+    procs = [mp.get_context("spawn").Process(target=_save_many, args=(tmp_path, p, 25)) for p in ("hand", "dog")]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join()
+    done = load_done(tmp_path)
+    assert len(done) == 3 + 50 and done["dog: step 24"].argv == ["python", "24"]
+    assert json.loads((tmp_path / "steps.json").read_text())[0]["name"] == "mouse: synth"  # the file's order is kept
