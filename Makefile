@@ -45,7 +45,8 @@ eval: $(STAMP)
 
 # Single-frame detection that says "absent" (built-in objects): full frames with and without the object,
 # the learned centre detector, then the verifier of its proposals for the object's para run, then each pose run's
-# re-centring chosen on detect_val and recentre_val; the estimator (infer, track) finds both beside the run.
+# re-centring and its second look at refused frames chosen on detect_val and recentre_val; the estimator (infer,
+# track) finds them beside the run.
 # About 31 minutes for the mouse on 2 cores. Each object's detector and verifier settings are its section of
 # train/detection.yaml, as bench-fullframe trains them;
 # DETECT_ARGS and VERIFIER_ARGS (key=value) go on top, VERIFIER_STEPS sets the verifier's steps.
@@ -66,7 +67,9 @@ detection: $(STAMP)
 	$(PY) -m train.detector --object $(OBJECT) --data data --runs runs --steps $(DETECT_STEPS) --quiet $(DETECT_ARGS) && \
 	$(PY) -m train.verifier --run runs/$(OBJECT)/para-fast --detector runs/$(OBJECT)/detector-fast --data data $(if $(VERIFIER_STEPS),--steps $(VERIFIER_STEPS)) --quiet $(VERIFIER_ARGS) && \
 	for m in para seq; do test ! -f runs/$(OBJECT)/$$m-fast/meta.json || \
-	  $(PY) -m infer recentre --run runs/$(OBJECT)/$$m-fast --split data/$(OBJECT)/detect_val data/$(OBJECT)/recentre_val || exit 1; done
+	  $(PY) -m infer recentre --run runs/$(OBJECT)/$$m-fast --split data/$(OBJECT)/detect_val data/$(OBJECT)/recentre_val || exit 1; done; \
+	for m in para seq; do test ! -f runs/$(OBJECT)/$$m-fast/meta.json || \
+	  $(PY) -m infer provisional --run runs/$(OBJECT)/$$m-fast --split data/$(OBJECT)/detect_val data/$(OBJECT)/recentre_val || exit 1; done
 
 # The main job: a small data set (mouse, or URDF=...), baseline, para and seq (fast preset), the report, ONNX.
 demo: $(STAMP)

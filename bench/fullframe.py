@@ -148,7 +148,8 @@ def recording_step(obj: str, data: Path, kinds: list[str]) -> Step:
 def detection_steps(obj: str, data: Path, runs: Path, workers: int, kinds: list[str]) -> list[Step]:
     """Full frames for detection (20% without the object, 10% partly out of view), the learned centre
     detector trained on them, the verifier of its proposals for the object's para run, then each pose
-    run's re-centring chosen on detect_val and recentre_val (:mod:`infer.recentring`)."""
+    run's re-centring (:mod:`infer.recentring`) and its second look at refused frames (:mod:`infer.provisional`)
+    chosen on detect_val and recentre_val."""
     n_train, n_val, seed = DETECT_FRAMES[obj]
     splits = (("detect_train", n_train), ("detect_val", n_val), ("recentre_val", RECENTRE_FRAMES[obj]))
     steps = [Step(f"{obj}: synth {split}", ["-m", "synth", "--object", obj, "--split", split, "--n", str(n), "--out", str(data / obj / split),
@@ -160,6 +161,9 @@ def detection_steps(obj: str, data: Path, runs: Path, workers: int, kinds: list[
     steps.append(Step(f"{obj}: train verifier", ["-m", "train.verifier", "--run", str(runs / obj / "para-fast"), "--detector",
                                                  str(runs / obj / "detector-fast"), "--data", str(data), "--quiet"]))
     steps += [Step(f"{obj}: choose {m}'s re-centring", ["-m", "infer", "recentre", "--run", str(runs / obj / f"{m}-fast"), "--split",
+                                                         str(data / obj / "detect_val"), str(data / obj / "recentre_val")])
+              for m in ("para", "seq")]
+    steps += [Step(f"{obj}: choose {m}'s second look", ["-m", "infer", "provisional", "--run", str(runs / obj / f"{m}-fast"), "--split",
                                                          str(data / obj / "detect_val"), str(data / obj / "recentre_val")])
               for m in ("para", "seq")]
     return steps

@@ -1,7 +1,7 @@
 """python -m infer eval --object mouse [--preset fast] | predict FRAME --run RUN [--camera NAME | --intrinsics fx,fy,cx,cy]
 [--background EMPTY] | export RUN --onnx OUT
 | track RECORDING [RECORDING ...] --run RUN [--camera NAME | --intrinsics fx,fy,cx,cy] [--out DIR] [--jobs N]
-| recentre --run RUN --split FOLDER [FOLDER ...]"""
+| recentre --run RUN --split FOLDER [FOLDER ...] | provisional --run RUN --split FOLDER [FOLDER ...]"""
 
 from __future__ import annotations
 
@@ -62,6 +62,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     r.add_argument("--run", type=Path, required=True, help="a pose run (its detector and verifier beside it are used)")
     r.add_argument("--split", type=Path, nargs="+", required=True,
                    help="full frames it was not trained on, one folder or more, e.g. data/mouse/detect_val data/mouse/recentre_val")
+    q = sub.add_parser("provisional", help="choose the second look at frames the verifier refused (saved in the run folder)")
+    q.add_argument("--run", type=Path, required=True, help="a pose run with a verifier beside it, its re-centring chosen")
+    q.add_argument("--split", type=Path, nargs="+", required=True,
+                   help="full frames none of its networks was trained on, e.g. data/mouse/detect_val data/mouse/recentre_val")
     args = ap.parse_args(argv)
     try:
         if args.cmd == "eval":
@@ -80,6 +84,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _track(args)
         elif args.cmd == "recentre":
             return _recentre(args)
+        elif args.cmd == "provisional":
+            return _provisional(args)
         else:
             from infer.export import export_onnx
 
@@ -108,6 +114,25 @@ def _recentre(args: argparse.Namespace) -> int:
     print(f"{args.run}: re-centring {chosen.label}; from rough starts{which} {rough.label}, "
           f"on {got['frames']} frames of {', '.join(map(str, args.split))} ({got['frames_geometric']} found right by the geometric detector) "
           f"-> {args.run / recentring.FILE}")
+    return 0
+
+
+def _provisional(args: argparse.Namespace) -> int:
+    """``infer provisional``: every pair's figures on the splits, and the one chosen."""
+    from infer import provisional
+    from infer.estimator import PoseEstimator
+
+    est = PoseEstimator.load(args.run)
+    if est.verifier is None:
+        raise ValueError(f"provisional: {args.run} has no verifier beside it (a second look is at what the verifier refused)")
+    records = provisional.records_of(est, args.split)
+    pair, table = provisional.choose(records)
+    for r in table:
+        name = "none taken" if r["threshold"] is None else f"threshold {r['threshold']:.2f}, fit >= {r['min_fit']:g}"
+        print(f"{name:28s} right {r['right']:5d}  reported {r['reported']:3d}  wrong {r['wrong']:3d}  cost {r['cost']:5d}")
+    path = provisional.write(args.run, pair, table, args.split, len(records["present"]))
+    which = "none taken" if pair is None else f"threshold {pair.threshold:.2f}, fit >= {pair.min_fit:g}"
+    print(f"{args.run}: second look {which}, on {len(records['present'])} frames of {', '.join(map(str, args.split))} -> {path}")
     return 0
 
 

@@ -71,6 +71,7 @@ class Detection:
     pixels: int = 0
     score: float = 0.0  # how body-like the blob is (top view, see judge()), in [0, 1]
     vouched: bool = False  # a verifier judged this centre (infer.verify): the start the run's re-centring was chosen for
+    provisional: bool = False  # the verifier refused it; its estimate stands only where the pose fits (infer.provisional)
 
     @property
     def found(self) -> bool:

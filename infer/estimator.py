@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from infer import recentring
+from infer import provisional, recentring
 from infer.centre_detector import CentreDetector
 from infer.confidence import confidence
 from infer.detect import Detection, Grid, Plane, Target, cross_rows, detect, floor_plane, make_grid
@@ -100,6 +100,7 @@ class Estimate:
     center: np.ndarray | None = None
     reason: str = ""
     confidence: float = 0.0
+    fit: float | None = None  # a second look's pose fit (infer.provisional); None where there was none
 
     @property
     def found(self) -> bool:
@@ -231,6 +232,7 @@ class PoseEstimator:
         self.target = Target.of(skel, cube_mm, cfg.gate_mm)
         self.centre = None if detector is None else CentreDetector.load(detector, self.target, backend)
         self.verifier = None if verifier is None else Verifier.load(verifier, self.target, backend)
+        self.provisional = None if verifier is None else provisional.read(run)  # a second look at refused frames
         cache = onnx_cache(run)
         self.net = Compiled(levelled(self.model), backend, f"{run}: pose network", cache)  # a tree's levels at once
         self.first_net = self.net if not isinstance(self.model, Seq) else Compiled(  # the passes that only re-centre
@@ -280,26 +282,30 @@ class PoseEstimator:
         self._background = (weakref.ref(background), k, g, plane)
         return g, plane
 
-    def detect(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None, learned: bool = True) -> Detection:
+    def detect(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None, learned: bool = True,
+               second_look: bool = False) -> Detection:
         """Detection on a checked frame (float32 mm), with the background if any: with a verifier,
-        its choice among the proposals (:mod:`infer.verify`); else the learned detector's
-        (:mod:`infer.centre_detector`) when the estimator has one; else (or not ``learned``) the
-        geometric one's."""
+        its choice among the proposals (:mod:`infer.verify`; ``second_look``: see :meth:`verified`); else the
+        learned detector's (:mod:`infer.centre_detector`) when the estimator has one; else (or not ``learned``)
+        the geometric one's."""
         if not learned:
             return self.geometric(d, k, background)
         if self.verifier is not None:
-            return self.verified(d, k, background)
+            return self.verified(d, k, background, second_look)
         if self.centre is not None:
             return self.centre.detect(d, k, background)
         return self.geometric(d, k, background)
 
-    def verified(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None) -> Detection:
+    def verified(self, d: np.ndarray, k: Intrinsics, background: np.ndarray | None = None,
+                 second_look: bool = False) -> Detection:
         """The first of the heatmap's peaks, strongest first, that the verifier vouches for (its own
         threshold); only when none does, the geometric detector too and the verifier's choice among
         them all: the geometric blob either joins a peak (both agree: the lower threshold) or stands
         as one more candidate; when it vouches for none of them, :meth:`rescued` re-centres the likeliest
         on the pose network's estimate. When that too is refused, a top view with a ``background`` takes the
-        geometric detector's blob of what moved, if it found one (its confidence: the blob's body-likeness). With
+        geometric detector's blob of what moved, if it found one (its confidence: the blob's body-likeness); without
+        one, with ``second_look`` and the run's :attr:`provisional` pair, the likeliest candidate at or above its
+        threshold, a provisional detection that :meth:`estimate_batch` keeps only where the pose fits. With
         the empty view as background, the verifier's choice alone found 91.1% of the mouse's test_full frames
         and 32.1% of the held-out mazes', with the blob 93.9 and 95.3% (empty frames reported: 1 and 0 either
         way; mean over found 9.32 -> 10.10 and 12.88 -> 19.58 mm); the fish's 95.1 -> 97.4%, and its sequences
@@ -332,7 +338,12 @@ class PoseEstimator:
             return chosen
         chosen = self.rescued(d, k, both, np.array(probs), chosen)
         moved = background is not None and self.target.view == "top" and geo.found
-        return geo if moved and not chosen.found else chosen
+        if chosen.found or moved:
+            return geo if moved and not chosen.found else chosen
+        if not (second_look and self.provisional is not None and probs) or max(probs) < self.provisional.threshold:
+            return chosen
+        c, prop = both[int(np.argmax(probs))]
+        return Detection(c, plane=prop.plane, score=float(max(probs)), provisional=True)
 
     def rescued(self, d: np.ndarray, k: Intrinsics, candidates: list[tuple[np.ndarray, Proposal]], probs: np.ndarray,
                 refused: Detection) -> Detection:
@@ -410,7 +421,7 @@ class PoseEstimator:
             plane = floor_plane(make_grid(d, k), np.random.default_rng(0)) if self.target.view == "top" else None
             det = Detection(np.asarray(at, np.float64), plane=plane)
         else:
-            det = self.detect(d, k, background, learned)
+            det = self.detect(d, k, background, learned, second_look=True)
         if not det.found:
             return Estimate(None, reason=det.reason)
         return (*self.crop_at(d, k, det.center, det.plane, iters=1), det, d, k)
@@ -467,6 +478,26 @@ class PoseEstimator:
                 break
         return crops, np.stack(kps), first
 
+    def fit(self, d: np.ndarray, k: Intrinsics, keypoints: np.ndarray, first: np.ndarray | None) -> float:
+        """How well keypoints (T, 3) mm (and the pass before's ``first``) explain the cube's points
+        (:func:`infer.confidence.confidence`), the floor fitted under their centroid (top view) as training's is."""
+        plane = None
+        if self.target.view == "top":
+            fitted = Remembered()
+            self.centred(d, k, keypoints.mean(0).astype(np.float64), 1, fitted)
+            plane = fitted.last
+        return confidence(d, k, keypoints, first, self.skel.parents, self.target, plane).value
+
+    def second_look(self, keypoints: np.ndarray, centre: np.ndarray, p: float, fit: float) -> Estimate:
+        """A provisional detection's estimate (the verifier's probability ``p``, the pose's ``fit``): kept
+        where the fit reaches the run's least (:attr:`provisional`), else not found with both figures."""
+        least = 1.0 if self.provisional is None else self.provisional.min_fit
+        if fit < least:
+            return Estimate(None, reason=f"the verifier's likeliest candidate ({p:.2f}) is under its threshold and the pose "
+                                         f"there explains too little of the cube (fit {fit:.3f}, {least:g} wanted): "
+                                         f"no object", fit=fit)
+        return Estimate(keypoints.astype(np.float32), centre, confidence=p, fit=fit)
+
     def estimate(self, depth: np.ndarray, intrinsics, background: np.ndarray | None = None,
                  at: np.ndarray | None = None) -> Estimate:
         """One full frame (H, W) in mm (uint16 or float) -> Estimate; ``background``: (H, W) mm of
@@ -501,7 +532,11 @@ class PoseEstimator:
         rules = [self.rule_for(prepared[i][2], ats[i] is not None) for i in found]
         crops, kps, first = self.recentred([frames[i] for i in found], [prepared[i][:2] for i in found], rules, para_first)
         for j, i in enumerate(found):
-            plane = prepared[i][2].plane
+            det, plane = prepared[i][2], prepared[i][2].plane
+            if det.provisional:  # a second look (infer.provisional): the pose must explain the cube's points
+                fit = self.fit(*frames[i], kps[j], None if first is None else first[j])
+                out[i] = self.second_look(kps[j], crops[j][1], det.score, fit)
+                continue
             if self.verifier is not None:  # how likely the cube holds the object: the detection's, or at the crop
                 by_verifier = ats[i] is None and learned
                 value = prepared[i][2].score if by_verifier else float(self.verifier.probabilities(*frames[i], [crops[j][1]])[0])
