@@ -102,10 +102,10 @@ RECENTRE_FRAMES = {"mouse": 2700, "fish": 1800, "hand": 1800}
 # 87; the sequences 118, 116 -> 117 of 118), nor the hand's (78, 76 -> 77 of 90, and 1 of 10 empty frames reported against 0;
 # the sequences 97 of 97 by all three), so they keep one network.
 # where RESULTS.md's runs come from (data, pose runs, detector, verifier)
-VERIFIER_RUNS = ("The mouse's and the fish's data, pose runs, detector and verifier were made from nothing for these figures "
-                 "(one invocation with `--no-measure`, on a machine that had none of them), the hand's are those the earlier "
-                 "invocation made from nothing; every run's re-centring was then chosen again and every object measured in one "
-                 "invocation (`--resume`; each step's commit and time are in `results/fullframe/steps.json`).")
+VERIFIER_RUNS = ("Every object's data, pose runs, detector and verifier were made from nothing again for these figures, one object "
+                 "at a time (`--no-measure`, on a machine that had none of them; each training step's last line is the earlier "
+                 "invocation's to the digit), each run's second look then chosen (`--resume`); the mouse and the fish were measured "
+                 "in one invocation, the hand in the next (each step's commit and time are in `results/fullframe/steps.json`).")
 # single-frame detection compared: (detector, verifier) as PoseEstimator.load takes them
 DETECTIONS = {"geometric": ("geometric", None), "verified": ("auto", "auto")}
 # a recording as a lab makes one, for tracking and its speed: one arena and camera, 20 s at 30 fps of smooth
@@ -388,8 +388,32 @@ def measure(obj: str, data: Path, runs: Path) -> dict[str, Any]:
         entry["recentring"] = own.label
         if vouched:  # and the one from starts no verifier vouched for (geometric detections)
             entry["recentring_rough"] = rough.label
+        entry["second_look"] = second_look_label(run)
         res[method] = entry
     return res
+
+
+def second_look_label(run: Path) -> str | None:
+    """The run's second look at refused frames (:mod:`infer.provisional`) as RESULTS.md names it; None without a choice."""
+    from infer import provisional
+
+    if not (run / provisional.FILE).is_file():
+        return None
+    pair = provisional.read(run)
+    return "none" if pair is None else f"{pair.threshold:.2f} and a fit of {pair.min_fit:g}"
+
+
+def second_look_sentence(all_res: dict[str, dict[str, Any]]) -> str:
+    """Each object's second look (threshold and least fit), as RESULTS.md says it; '' where no run has one."""
+    looks = {obj: {m: r[m].get("second_look") for m in ("para", "seq") if m in r} for obj, r in all_res.items()}
+    if not any(v for r in looks.values() for v in r.values()):
+        return ""
+    each = "; ".join(f"{obj} " + (str(next(iter(r.values()))) if len(set(r.values())) == 1 else ", ".join(f"{m} {v}" for m, v in r.items()))
+                     for obj, r in looks.items())
+    return ("Without a background, a frame whose candidates the verifier all refused gets a second look (`infer.provisional`): "
+            "its likeliest candidate stands if the verifier gave it a second, lower threshold and the pose estimate there "
+            "explains the cube's points (`infer.confidence`) at least so well, both chosen per pose run on `detect_val` and "
+            f"`recentre_val`, least cost (`infer provisional`; none: no frame taken): {each}. ")
 
 
 def recentring_sentence(all_res: dict[str, dict[str, Any]]) -> str:
@@ -605,7 +629,8 @@ def markdown(all_res: dict[str, dict[str, Any]], seq_start: dict[str, dict[str, 
              "its likeliest is cropped again around the pose network's estimate there and judged once more, or it says absent "
              "(`PoseEstimator.rescued`). On single frames a seq run's first pass (and the rescue's estimate) is its para "
              "alone; the tracker runs the whole network, with the run's passes (`TrackSettings.recentre`). "
-             f"{recentring_sentence(all_res)}The networks run through ONNX Runtime (`infer.runtime`). {VERIFIER_RUNS} "
+             f"{recentring_sentence(all_res)}{second_look_sentence(all_res)}"
+             f"The networks run through ONNX Runtime (`infer.runtime`). {VERIFIER_RUNS} "
              "Errors over the report's keypoint set (NYU-14 for the hand). A mean over found frames always stands beside the found "
              "rate, and *found by status* splits the frames with the object into those wholly in view, touching (a wall; the hand: "
              "the desk or a held object) and partly out of view; pipeline FPS is the whole of `PoseEstimator.estimate` at batch 1 "

@@ -33,3 +33,18 @@ def test_each_object_gets_one_continuous_recording_in_a_single_shard() -> None:
         assert rec.argv[rec.argv.index("--out") + 1] == str(Path("d") / obj / "recording")
     mouse = next(s for s in plan("mouse", "small", Path("d"), Path("r"), 2, 500) if s.name == "mouse: synth recording")
     assert not any(m in a for a in mouse.argv for m in MAZES)  # the arena kinds it trained on
+
+
+def test_each_run_s_second_look_is_chosen_after_its_re_centring_on_frames_no_network_trained_on() -> None:
+    """The second look's records run the whole pipeline, re-centring included, so its choice comes after the rule's;
+    it is chosen on detect_val and recentre_val, never on detect_train (the detector's and the verifier's data)."""
+    for obj in ("mouse", "fish", "hand"):
+        steps = plan(obj, "small", Path("d"), Path("r"), 2, 500)
+        names = [s.name for s in steps]
+        for m in ("para", "seq"):
+            look = steps[names.index(f"{obj}: choose {m}'s second look")]
+            assert names.index(f"{obj}: choose {m}'s re-centring") < names.index(look.name)
+            assert look.argv[:3] == ["-m", "infer", "provisional"]
+            assert look.argv[look.argv.index("--run") + 1] == str(Path("r") / obj / f"{m}-fast")
+            split = look.argv[look.argv.index("--split") + 1:]
+            assert split == [str(Path("d") / obj / "detect_val"), str(Path("d") / obj / "recentre_val")]
