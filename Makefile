@@ -47,7 +47,7 @@ eval: $(STAMP)
 # the learned centre detector, then the verifier of its proposals for the object's para run, then each pose run's
 # re-centring and its second look at refused frames chosen on detect_val and recentre_val; the estimator (infer,
 # track) finds them beside the run.
-# About 31 minutes for the mouse on 2 cores. Each object's detector and verifier settings are its section of
+# About 36 minutes for the mouse on 2 cores (31 on a fresh clone before the second looks, about 5 more). Each object's detector and verifier settings are its section of
 # train/detection.yaml, as bench-fullframe trains them;
 # DETECT_ARGS and VERIFIER_ARGS (key=value) go on top, VERIFIER_STEPS sets the verifier's steps.
 DETECT_FRAMES ?= $(if $(filter mouse,$(OBJECT)),6000,2000)

@@ -4,8 +4,8 @@ coverage, support and agreement, at least ``min_fit``). The verifier's own thres
 proposals one candidate at a time (:func:`train.verifier.choose_thresholds`); this pair is chosen per pose run on
 whole-pipeline estimates (:func:`choose`: least cost on detect_val and recentre_val), since the fit is its network's.
 
-The verifier's threshold lowered alone reports empty frames the fit tells apart: the mouse's test_full frame 59 was
-reported at 0.891 with a threshold of 0.7 or 0.8, its fit 0.000 (right estimates: median 0.52).
+The verifier's threshold lowered alone reports empty frames that the fit tells apart: the mouse's test_full frame 72,
+empty, is reported at 0.891 under a threshold of 0.7 or 0.8 alone, its fit 0.000 (right estimates: median 0.52).
 """
 
 from __future__ import annotations
