@@ -65,6 +65,8 @@ RESCUE_MIN = 0.003
 # that hold that candidate: its threshold 0.989 -> 0.995, detect_val 613 found, 2 reported (cost 113). The verifier's
 # threshold through the whole pipeline instead of its choice on detect_val's proposals (0.989): 0.97 has detect_val's
 # least cost (641 found, 0 reported, cost 70) but reports one of test_full's 41 empty frames (frame 59: 0.98880 against 0.98884).
+# What is kept instead: a second, lower threshold for the likeliest refused candidate whose pose also fits the cube's
+# points (infer.provisional, PoseEstimator.fit), chosen per pose run on detect_val + recentre_val.
 
 
 def find_run(run: Path, choice: str | Path | None, beside: str, what: str, trainer: str) -> Path | None:
