@@ -47,8 +47,8 @@ eval: $(STAMP)
 # the learned centre detector, then the verifier of its proposals for the object's para run, then each pose run's
 # re-centring and its second look at refused frames chosen on detect_val and recentre_val; the estimator (infer,
 # track) finds them beside the run.
-# About 36 minutes for the mouse on 2 cores (31 on a fresh clone before the second looks, about 5 more). Each object's detector and verifier settings are its section of
-# train/detection.yaml, as bench-fullframe trains them;
+# About 36 minutes for the mouse on 2 cores (31 on a fresh clone before the second looks, about 5 more).
+# Each object's detector and verifier settings are its section of train/detection.yaml, as bench-fullframe trains them;
 # DETECT_ARGS and VERIFIER_ARGS (key=value) go on top, VERIFIER_STEPS sets the verifier's steps.
 DETECT_FRAMES ?= $(if $(filter mouse,$(OBJECT)),6000,2000)
 DETECT_VAL ?= 900
@@ -66,10 +66,8 @@ detection: $(STAMP)
 	    full_frame=true frames.absent=0.2 frames.partial=0.1 shard_size=50 || exit 1; done; \
 	$(PY) -m train.detector --object $(OBJECT) --data data --runs runs --steps $(DETECT_STEPS) --quiet $(DETECT_ARGS) && \
 	$(PY) -m train.verifier --run runs/$(OBJECT)/para-fast --detector runs/$(OBJECT)/detector-fast --data data $(if $(VERIFIER_STEPS),--steps $(VERIFIER_STEPS)) --quiet $(VERIFIER_ARGS) && \
-	for m in para seq; do test ! -f runs/$(OBJECT)/$$m-fast/meta.json || \
-	  $(PY) -m infer recentre --run runs/$(OBJECT)/$$m-fast --split data/$(OBJECT)/detect_val data/$(OBJECT)/recentre_val || exit 1; done; \
-	for m in para seq; do test ! -f runs/$(OBJECT)/$$m-fast/meta.json || \
-	  $(PY) -m infer provisional --run runs/$(OBJECT)/$$m-fast --split data/$(OBJECT)/detect_val data/$(OBJECT)/recentre_val || exit 1; done
+	for m in para seq; do test ! -f runs/$(OBJECT)/$$m-fast/meta.json || for step in recentre provisional; do \
+	  $(PY) -m infer $$step --run runs/$(OBJECT)/$$m-fast --split data/$(OBJECT)/detect_val data/$(OBJECT)/recentre_val || exit 1; done; done
 
 # The main job: a small data set (mouse, or URDF=...), baseline, para and seq (fast preset), the report, ONNX.
 demo: $(STAMP)

@@ -408,12 +408,16 @@ def second_look_sentence(all_res: dict[str, dict[str, Any]]) -> str:
     looks = {obj: {m: r[m].get("second_look") for m in ("para", "seq") if m in r} for obj, r in all_res.items()}
     if not any(v for r in looks.values() for v in r.values()):
         return ""
-    each = "; ".join(f"{obj} " + (str(next(iter(r.values()))) if len(set(r.values())) == 1 else ", ".join(f"{m} {v}" for m, v in r.items()))
-                     for obj, r in looks.items())
     return ("Without a background, a frame whose candidates the verifier all refused gets a second look (`infer.provisional`): "
             "its likeliest candidate stands if the verifier gave it a second, lower threshold and the pose estimate there "
             "explains the cube's points (`infer.confidence`) at least so well, both chosen per pose run on `detect_val` and "
-            f"`recentre_val`, least cost (`infer provisional`; none: no frame taken): {each}. ")
+            f"`recentre_val`, least cost (`infer provisional`; none: no frame taken): {per_object(looks)}. ")
+
+
+def per_object(values: dict[str, dict[str, Any]]) -> str:
+    """Each object's value per method, once where its methods agree: "mouse a; fish para b, seq c"."""
+    return "; ".join(f"{obj} " + (str(next(iter(r.values()))) if len(set(r.values())) == 1 else ", ".join(f"{m} {v}" for m, v in r.items()))
+                     for obj, r in values.items())
 
 
 def recentring_sentence(all_res: dict[str, dict[str, Any]]) -> str:
@@ -427,14 +431,12 @@ def recentring_sentence(all_res: dict[str, dict[str, Any]]) -> str:
     rules = {obj: {m: label(r[m]) for m in ("para", "seq") if m in r} for obj, r in all_res.items()}
     if not any(v for r in rules.values() for v in r.values()):
         return ""
-    each = "; ".join(f"{obj} " + (next(iter(r.values())) if len(set(r.values())) == 1 else ", ".join(f"{m} {v}" for m, v in r.items()))
-                     for obj, r in rules.items())
     return ("The re-centring passes crop by each pose run's rule, chosen with their number on `detect_val` and `recentre_val` "
             "(three times as many frames like it; `infer recentre`, `infer.recentring`: more passes only where they lower the "
             f"mean by 1% and by more than its standard error; training's is {TRAINING.label}), and where the verifier's "
             "detections chose it, a rule "
             f"for rough starts, chosen over those starts, the same a third of a cube off and the geometric detector's own, "
-            f"which geometric detections take: {each}. ")
+            f"which geometric detections take: {per_object(rules)}. ")
 
 
 def _f(x: float | None, nd: int = 2) -> str:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import fcntl
 import json
 import os
 import platform
@@ -70,12 +71,10 @@ def load_done(results: Path) -> dict[str, Step]:
 
 
 def save_step(results: Path, step: Step) -> None:
-    """Record one finished step in ``results``' steps.json and return the record: read, updated and
+    """Record one finished step in ``results``' steps.json: read, updated and
     replaced under a lock, so invocations side by side (``bench.fullframe --no-measure`` on two objects)
     keep each other's steps (each used to write back the record it had read at its start: the last one won), and an
     invocation without ``--resume`` keeps the steps of earlier ones."""
-    import fcntl
-
     results.mkdir(parents=True, exist_ok=True)
     with open(results / f"{STEPS}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)

@@ -305,7 +305,7 @@ def test_the_chosen_re_centring_is_the_one_the_whole_pipeline_s_own_errors_choos
     folder = tiny_data / "mouse" / "test_full"
     est = PoseEstimator.load(run)
 
-    def own(d: np.ndarray, k, background=None, learned: bool = True, second_look: bool = False):  # not the geometric ones
+    def own(d: np.ndarray, k, background=None, learned: bool = True, second_look: bool = False):  # its own, not geometric
         g = est.geometric(d, k, background)
         return replace(g, center=g.center + [6.0, -4.0, 0.0]) if learned and g.found else g
 
